@@ -1,0 +1,1 @@
+"""On-disk dataset layout, manifest, atomic writes and executors."""

@@ -1,0 +1,10 @@
+"""Procedural indoor scenes: floorplan, walls and openings, furniture, materials, lights.
+
+`generate_scene(preset, seed, index)` is the entry point: a pure function of its arguments.
+Nothing in this package imports pxr, mitsuba or torch.
+"""
+
+from gi_bench.generators.indoor import generate_scene, scene_seed_sequence
+from gi_bench.generators.presets import PRESETS, Preset, get_preset
+
+__all__ = ["PRESETS", "Preset", "generate_scene", "get_preset", "scene_seed_sequence"]

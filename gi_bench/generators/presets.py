@@ -1,0 +1,168 @@
+"""Named dataset presets: what a scene looks like and how many points it gets.
+
+A preset is an explicit entry in `PRESETS` (no import-time registration). Every value that
+shapes a scene lives here, so the full config can be written into each scene's provenance
+and a scene is a pure function of (preset, dataset seed, scene index).
+
+Splits: each preset gives disjoint, half-open scene-index ranges per split. Scene `i`'s
+content depends only on (preset, seed, i), so the first validation scene is the same scene
+whether a dataset has 10 or 10,000 scenes.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import difflib
+from dataclasses import dataclass, field
+
+SPLITS: tuple[str, ...] = ("train", "val", "test")
+
+# Global index ranges shared by all presets (disjoint by construction).
+DEFAULT_SPLIT_RANGES: dict[str, tuple[int, int]] = {
+    "train": (0, 1_000_000),
+    "val": (1_000_000, 1_100_000),
+    "test": (1_100_000, 1_200_000),
+}
+
+
+@dataclass(frozen=True)
+class Preset:
+    name: str
+    description: str
+    num_scenes: int
+    split_fractions: tuple[float, float, float] = (0.8, 0.1, 0.1)
+    split_ranges: dict[str, tuple[int, int]] = field(default_factory=lambda: dict(DEFAULT_SPLIT_RANGES))
+    # floorplan
+    min_rooms: int = 1
+    max_rooms: int = 3
+    l_shape_prob: float = 0.3
+    grid: float = 0.5  # metres; room walls snap to it
+    min_room_width: float = 2.5  # interior, metres
+    max_aspect: float = 2.5
+    room_area_range: tuple[float, float] = (9.0, 30.0)  # m² per room, drives outline size
+    ceiling_height_range: tuple[float, float] = (2.4, 3.2)
+    wall_thickness_range: tuple[float, float] = (0.15, 0.3)
+    extra_door_prob: float = 0.3
+    window_prob: float = 0.5  # per exterior wall of a room
+    exterior_emitter: bool = False  # a sky/sun outside the windows; else dark exterior
+    # furniture
+    furniture_per_m2: float = 0.25
+    max_furniture_per_room: int = 12
+    # materials
+    glossy: bool = False
+    pattern_prob: float = 0.3  # probability that a surface gets a spatially varying albedo
+    # lights
+    lights_per_m2: float = 1 / 12
+    lights_off_prob: float = 0.2  # per room; never all rooms of a scene
+    lamp_prob: float = 0.5
+    strip_prob: float = 0.2
+    cct_range: tuple[float, float] = (2700.0, 6500.0)
+    # geometric detail: tessellation cells per metre (0 = minimal)
+    detail: float = 0.0
+    # point sets
+    scene_points: int = 20_000
+    query_points: int = 2_097_152
+
+    def to_dict(self) -> dict:
+        return dataclasses.asdict(self)
+
+    def split_counts(self, num_scenes: int) -> dict[str, int]:
+        """How many scenes of each split a dataset of `num_scenes` holds.
+
+        Every split gets at least one scene when num_scenes >= 3; the rest follows the
+        preset's fractions, with rounding remainders going to train.
+        """
+        if num_scenes < 0:
+            raise ValueError("num_scenes must be >= 0")
+        counts = {s: 0 for s in SPLITS}
+        if num_scenes == 0:
+            return counts
+        if num_scenes < 3:
+            counts["train"] = num_scenes
+            return counts
+        fr = dict(zip(SPLITS, self.split_fractions, strict=True))
+        for s in ("val", "test"):
+            counts[s] = max(1, int(num_scenes * fr[s]))
+        counts["train"] = num_scenes - counts["val"] - counts["test"]
+        return counts
+
+    def scene_indices(self, num_scenes: int) -> list[tuple[str, int]]:
+        """(split, global scene index) pairs: the first scenes of each split's range."""
+        out: list[tuple[str, int]] = []
+        for split, count in self.split_counts(num_scenes).items():
+            start, stop = self.split_ranges[split]
+            if count > stop - start:
+                raise ValueError(f"preset {self.name!r} holds at most {stop - start} {split} scenes")
+            out.extend((split, start + k) for k in range(count))
+        return out
+
+
+PRESETS: dict[str, Preset] = {
+    p.name: p
+    for p in [
+        Preset(
+            name="tiny",
+            description="CI and demos: a handful of small one- or two-room scenes in seconds.",
+            num_scenes=4,
+            split_fractions=(0.5, 0.25, 0.25),
+            max_rooms=2,
+            room_area_range=(8.0, 16.0),
+            furniture_per_m2=0.2,
+            max_furniture_per_room=5,
+            scene_points=2_048,
+            query_points=8_192,
+        ),
+        Preset(
+            name="small",
+            description="CPU training sets: a few hundred modest scenes with fewer points.",
+            num_scenes=300,
+            max_rooms=3,
+            scene_points=8_192,
+            query_points=65_536,
+        ),
+        Preset(
+            name="paper",
+            description=(
+                "The published method's scale: about 14,000 indoor scenes with 20,000 scene "
+                "points and 2,097,152 (256·256·32) query points each."
+            ),
+            num_scenes=14_000,
+            split_fractions=(0.985, 0.0075, 0.0075),
+            max_rooms=2,
+            scene_points=20_000,
+            query_points=2_097_152,
+        ),
+        Preset(
+            name="mega",
+            description=(
+                "Scaling studies: large multi-room apartments tessellated to at least "
+                "1,000,000 triangles per scene."
+            ),
+            num_scenes=12,
+            min_rooms=4,
+            max_rooms=6,
+            room_area_range=(12.0, 30.0),
+            furniture_per_m2=0.3,
+            detail=30.0,
+            glossy=True,
+            scene_points=20_000,
+            query_points=2_097_152,
+        ),
+    ]
+}
+
+
+class UnknownPresetError(ValueError):
+    pass
+
+
+def get_preset(name: str) -> Preset:
+    """Look a preset up by name, with a "did you mean" hint for typos."""
+    try:
+        return PRESETS[name]
+    except KeyError:
+        close = difflib.get_close_matches(name, list(PRESETS), n=1)
+        hint = f" (did you mean {close[0]!r}?)" if close else ""
+        raise UnknownPresetError(
+            f"unknown preset {name!r}{hint}; choose one of: {', '.join(PRESETS)}"
+        ) from None
