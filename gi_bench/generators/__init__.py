@@ -4,7 +4,7 @@
 Nothing in this package imports pxr, mitsuba or torch.
 """
 
-from gi_bench.generators.indoor import generate_scene, scene_seed_sequence
+from gi_bench.generators.indoor import STREAMS, generate_scene, scene_rng, scene_seed_sequence
 from gi_bench.generators.presets import PRESETS, Preset, get_preset
 
-__all__ = ["PRESETS", "Preset", "generate_scene", "get_preset", "scene_seed_sequence"]
+__all__ = ["PRESETS", "STREAMS", "Preset", "generate_scene", "get_preset", "scene_rng", "scene_seed_sequence"]

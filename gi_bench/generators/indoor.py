@@ -11,9 +11,26 @@ from gi_bench.generators.presets import Preset, get_preset
 from gi_bench.scene import Light, Material, Room, Scene
 
 
-def scene_seed_sequence(preset: str, seed: int, index: int) -> np.random.SeedSequence:
-    """The root SeedSequence of scene `index` of a dataset: depends on nothing else."""
-    return np.random.SeedSequence([zlib.crc32(preset.encode()), int(seed), int(index)])
+# Independent random streams of one scene, by purpose. Append only: the position of a name
+# is part of the data contract (changing it changes every dataset).
+STREAMS: tuple[str, ...] = ("layout", "furniture", "materials", "lights", "scene_points", "query_points",
+                            "cameras")
+
+
+def scene_seed_sequence(preset: str, seed: int, index: int, stream: str = "layout") -> np.random.SeedSequence:
+    """The SeedSequence of one purpose of scene `index`: depends on nothing else.
+
+    Streams are independent, so e.g. asking for more query points never changes the
+    geometry, and scene `i` never depends on worker count or order.
+    """
+    if stream not in STREAMS:
+        raise ValueError(f"unknown random stream {stream!r}; expected one of {STREAMS}")
+    entropy = [zlib.crc32(preset.encode()), int(seed), int(index)]
+    return np.random.SeedSequence(entropy, spawn_key=(STREAMS.index(stream),))
+
+
+def scene_rng(preset: str, seed: int, index: int, stream: str) -> np.random.Generator:
+    return np.random.default_rng(scene_seed_sequence(preset, seed, index, stream))
 
 
 def generate_scene(preset: str | Preset, seed: int, index: int) -> Scene:
