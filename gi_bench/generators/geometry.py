@@ -62,11 +62,23 @@ class TriSoup:
         )
 
 
+def merge_soups(soups: list[TriSoup]) -> TriSoup:
+    """One soup holding the triangles of all `soups`, in order."""
+    out = TriSoup()
+    for soup in soups:
+        start = 0
+        for v, f, n, e in zip(soup.vertices, soup.faces, soup.normals, soup.exposed, strict=True):
+            out.add(v, f - start, n, e)
+            start += len(v)
+    return out
+
+
 def _segments(extent: float, density: float) -> int:
     return max(1, int(math.ceil(extent * density - 1e-9)))
 
 
-def grid_quad(origin: np.ndarray, u: np.ndarray, v: np.ndarray, nu: int, nv: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def grid_quad(origin: np.ndarray, u: np.ndarray, v: np.ndarray, nu: int, nv: int
+              ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """A flat parallelogram origin + s·u + t·v (s, t in [0, 1]) as an nu×nv grid.
 
     The front side (normal direction) is cross(u, v).
