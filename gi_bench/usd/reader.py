@@ -1,0 +1,1271 @@
+"""OpenUSD stage (ours or anyone's) -> Scene in gi-bench's frame (Z up, metres, triangles).
+
+What is read, and how:
+
+- The composed stage: references, payloads (all loaded), the selected variants, and
+  instancing (instance proxies are traversed, so every instance contributes its geometry
+  at its own transform). Prims that are inactive, invisible or of purpose guide/proxy are
+  skipped (render purpose view), with a warning for the last two. An attribute or xform
+  with time samples but no default value is read at its earliest sample (warned).
+- Frame: every position goes through the prim's world transform at the default time code,
+  then the stage's up axis (Y up -> Z up by ``(x, y, z) -> (x, -z, y)``) and
+  ``metersPerUnit`` (scaled to metres). Normals go through the inverse transpose. A
+  negative-determinant transform and ``orientation = leftHanded`` each flip the winding.
+- UsdGeom.Mesh polygons are triangulated as fans ``(v0, vk, vk+1)`` around their first
+  vertex, which is exact for convex (and star-shaped from v0) polygons only; faces with
+  fewer than 3 vertices and ``holeIndices`` faces are dropped (with a warning).
+  ``subdivisionScheme`` other than ``none`` is read as its control cage (with a warning).
+- Normals: ``primvars:normals`` (preferred, indexed allowed) or ``normals`` with any
+  interpolation. Vertex/varying/constant normals keep the vertex layout; faceVarying and
+  uniform normals unweld the mesh into one vertex per face corner; without normals the
+  mesh is unwelded the same way and each corner gets its polygon's flat normal. The
+  winding is the truth for the front side: a vertex normal opposite to its faces'
+  area-weighted normal is flipped, and faces whose corners still disagree get their own
+  vertices with the flat normal (the scene.py rule).
+- Materials: the bound material (UsdShade.MaterialBindingAPI.ComputeBoundMaterial,
+  GeomSubset bindings split a mesh into one Mesh per material) and its universal-context
+  UsdPreviewSurface. ``diffuseColor`` may be a value, a ``UsdPrimvarReader_float3`` (the
+  named primvar, any interpolation) or a ``UsdUVTexture`` (loaded with Pillow through the
+  asset resolver, so relative to the layer that authored ``inputs:file`` and inside .usdz
+  packages; scale/bias; sRGB decoded when ``sourceColorSpace`` is sRGB, or auto with 8-bit
+  data; wrap repeat/clamp/mirror/black; st from a ``UsdPrimvarReader_float2``, optionally
+  through ``UsdTransform2d``; an unconnected st samples at its constant value, warned). A
+  texture that cannot be loaded gives its authored ``inputs:fallback``, else a neutral
+  value (grey 0.5 for albedo, 0 for emission) rather than the spec's black (warned).
+  Spatially varying albedo becomes ``Mesh.face_albedo``: per triangle, the mean of the
+  values at its three corners (for a texture: bilinear samples at the three corner UVs and
+  at the centroid UV, averaged). ``Material.albedo`` is then the reader fallback or the
+  texture mean. The Lambertian pattern (``useSpecularWorkflow = 1`` with black
+  ``specularColor``) reads as ``roughness = metallic = None``. Emission, roughness and
+  metallic are per material; a textured one is reduced to the texture mean (warned).
+  No material: ``displayColor`` is the albedo; neither: grey 0.5 (warned).
+- Lights: UsdLux Rect/Disk/Sphere/DistantLight. ``Light.transform`` is the rigid part of
+  the world transform; its scale goes into width/height/radius (a non-uniform scale or a
+  shear is warned). Radiance follows the UsdLux rule, so a non-normalized light keeps its
+  radiance and a normalized one divides by its world-space area.
+- Cameras: UsdGeom.Camera (perspective) -> scene.Camera.
+
+Everything skipped or approximated produces a warning ``"<prim path>: <what>"``, emitted
+as `UsdReadWarning` and collected in ``scene.metadata["reader_warnings"]``. Files written
+by `gi_bench.usd.write_usd` (``gibench:scene`` in customLayerData) restore names,
+categories, rooms, exposed masks, openings, solids, cameras and metadata exactly, with the
+vertex layout untouched.
+"""
+
+from __future__ import annotations
+
+import io
+import json
+import math
+import re
+import warnings
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from gi_bench.errors import UsageError
+from gi_bench.scene import Ball, Box, Camera, Cylinder, Light, Material, Mesh, Opening, Room, Scene
+from gi_bench.usd.writer import SCENE_KEY, unique_name
+
+try:
+    from pxr import Ar, Gf, Sdf, Tf, Usd, UsdGeom, UsdLux, UsdShade
+except ImportError as exc:  # pragma: no cover - exercised only without usd-core
+    raise ImportError("gi_bench.usd needs OpenUSD's Python bindings: pip install usd-core") from exc
+
+
+class UsdReadWarning(UserWarning):
+    """Something in a USD stage was skipped or approximated while reading it."""
+
+
+DEFAULT_ALBEDO = (0.5, 0.5, 0.5)
+# UsdPreviewSurface fallbacks (the spec's input defaults)
+_PS_DIFFUSE = (0.18, 0.18, 0.18)
+_PS_ROUGHNESS = 0.5
+_PS_METALLIC = 0.0
+
+# (x, y, z) in a Y-up stage -> (x, -z, y) in Z up: a rotation by +90 degrees about X.
+_Y_TO_Z = np.array([[1.0, 0.0, 0.0], [0.0, 0.0, -1.0], [0.0, 1.0, 0.0]])
+
+
+def read_usd(path: str | Path) -> Scene:
+    """Read a USD stage into a `Scene` (see the module docstring for every rule).
+
+    Raises `UsageError` (one line naming the file, the problem and the fix) for a missing
+    file, a directory, or a file that is not USD or is corrupt.
+    """
+    path = Path(path)
+    stage = open_stage(path)
+    try:
+        return _Reader(stage, path).read()
+    except Tf.ErrorException as exc:
+        raise UsageError(f"cannot read {path}: the file is corrupt ({_tf_summary(exc)}); "
+                         "re-export or re-download it") from exc
+
+
+def open_stage(path: str | Path) -> Usd.Stage:
+    """Open a USD stage with every payload loaded, turning failures into `UsageError`."""
+    path = Path(path)
+    if not path.exists():
+        raise UsageError(f"cannot read {path}: no such file; check the path")
+    if path.is_dir():
+        raise UsageError(f"cannot read {path}: it is a directory, not a USD file; "
+                         "pass the .usd/.usda/.usdc/.usdz file itself")
+    ident = str(path.resolve())
+    try:
+        # A layer still held from an earlier read would be served stale from the registry.
+        cached = Sdf.Layer.Find(ident)
+        if cached is not None:
+            cached.Reload()
+        stage = Usd.Stage.Open(ident, Usd.Stage.LoadAll)
+    except Tf.ErrorException as exc:
+        raise UsageError(f"cannot read {path}: not a readable USD file ({_tf_summary(exc)}); "
+                         "pass a valid .usd/.usda/.usdc/.usdz file or re-export it") from exc
+    if stage is None:
+        raise UsageError(f"cannot read {path}: OpenUSD could not open it; "
+                         "pass a valid .usd/.usda/.usdc/.usdz file or re-export it")
+    return stage
+
+
+def _tf_summary(exc: Exception) -> str:
+    """The first OpenUSD error message of a Tf.ErrorException, shortened to one line."""
+    text = str(exc)
+    found = re.findall(r" : '(.*?)'\s*$", text, flags=re.MULTILINE)
+    msg = found[0] if found else text.strip().splitlines()[0] if text.strip() else "unknown error"
+    msg = " ".join(msg.split())
+    return msg if len(msg) <= 200 else msg[:197] + "..."
+
+
+# --- small numpy helpers ------------------------------------------------------------------
+
+
+def _normalize(v: np.ndarray) -> np.ndarray:
+    length = np.linalg.norm(v, axis=-1, keepdims=True)
+    return np.divide(v, length, out=np.zeros_like(v), where=length > 0)
+
+
+def _face_normals_raw(verts: np.ndarray, faces: np.ndarray) -> np.ndarray:
+    """[F, 3] float64 area-weighted (unnormalised, twice the area) face normals."""
+    v = verts.astype(np.float64)
+    return np.cross(v[faces[:, 1]] - v[faces[:, 0]], v[faces[:, 2]] - v[faces[:, 0]])
+
+
+def _f32(value: Any) -> float:
+    """A float32 attribute value as the shortest decimal that rounds to it (0.8f -> 0.8)."""
+    return float(str(np.float32(value)))
+
+
+def _srgb_to_linear(c: np.ndarray) -> np.ndarray:
+    return np.where(c <= 0.04045, c / 12.92, ((c + 0.055) / 1.055) ** 2.4)
+
+
+def fan_triangulate(counts: np.ndarray, keep: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """Fan-triangulate polygons given their vertex counts.
+
+    Returns ``corners`` [T, 3] (indices into the face-vertex list) and ``poly`` [T] (the
+    polygon of each triangle). ``keep`` masks the polygons to triangulate (those with at
+    least 3 vertices are always required).
+    """
+    counts = np.asarray(counts, np.int64)
+    offsets = np.zeros(len(counts), np.int64)
+    if len(counts) > 1:
+        np.cumsum(counts[:-1], out=offsets[1:])
+    mask = counts >= 3 if keep is None else keep & (counts >= 3)
+    poly = np.nonzero(mask)[0]
+    ntri = counts[poly] - 2
+    tri_poly = np.repeat(poly, ntri)
+    first = np.repeat(np.cumsum(ntri) - ntri, ntri)
+    k = np.arange(int(ntri.sum()), dtype=np.int64) - first + 1
+    base = offsets[tri_poly]
+    corners = np.stack([base, base + k, base + k + 1], axis=1)
+    return corners, tri_poly
+
+
+def make_normals_agree(verts: np.ndarray, faces: np.ndarray, normals: np.ndarray
+                       ) -> tuple[np.ndarray, np.ndarray, np.ndarray, int, int]:
+    """Make vertex normals lie in the hemisphere of every face's winding normal.
+
+    Vertex normals that are zero or point away from the area-weighted normal of their faces
+    are replaced/flipped; faces whose corners still disagree get their own three vertices
+    with the flat face normal. Returns (verts, faces, normals, flipped, unwelded_faces);
+    the inputs come back unchanged (same objects) when they already agree.
+    """
+    if len(faces) == 0:
+        return verts, faces, normals, 0, 0
+    raw = _face_normals_raw(verts, faces)
+    valid = np.linalg.norm(raw, axis=1) > 0
+    n64 = normals.astype(np.float64)
+    dots = np.einsum("fkc,fc->fk", n64[faces], raw)
+    bad = (dots <= 0) & valid[:, None]
+    if not bad.any():
+        return verts, faces, normals, 0, 0
+    flat_idx = faces.reshape(-1)
+    acc = np.stack([np.bincount(flat_idx, weights=np.repeat(raw[:, c], 3), minlength=len(verts))
+                    for c in range(3)], axis=1)
+    vdot = np.einsum("vc,vc->v", n64, acc)
+    length = np.linalg.norm(n64, axis=1)
+    fix_zero = (length == 0) & (np.linalg.norm(acc, axis=1) > 0)
+    flip = (vdot < 0) & ~fix_zero
+    n64 = n64.copy()
+    n64[flip] = -n64[flip]
+    n64[fix_zero] = _normalize(acc[fix_zero])
+    dots = np.einsum("fkc,fc->fk", n64[faces], raw)
+    bad_faces = np.nonzero(((dots <= 0) & valid[:, None]).any(axis=1))[0]
+    faces = faces.copy()
+    if len(bad_faces):
+        nb = len(bad_faces)
+        extra_v = verts[faces[bad_faces]].reshape(-1, 3)
+        extra_n = np.repeat(_normalize(raw[bad_faces]), 3, axis=0)
+        faces[bad_faces] = len(verts) + np.arange(3 * nb).reshape(nb, 3)
+        verts = np.concatenate([verts, extra_v.astype(verts.dtype)])
+        n64 = np.concatenate([n64, extra_n])
+    return verts, faces, n64.astype(np.float32), int(flip.sum() + fix_zero.sum()), int(len(bad_faces))
+
+
+# --- textures -----------------------------------------------------------------------------
+
+
+@dataclass
+class _Image:
+    """Texture pixels as float [H, W, 4] (RGBA, not yet colour-decoded), and bit depth."""
+
+    pixels: np.ndarray
+    bits: int
+
+
+def _load_image(source: Any) -> _Image:
+    from PIL import Image
+
+    with Image.open(source) as im:
+        im.load()
+        mode = im.mode
+        if mode.startswith("I;16"):
+            arr = np.asarray(im, dtype=np.uint16).astype(np.float32) / 65535.0
+            bits = 16
+        elif mode == "I":
+            raw = np.asarray(im, dtype=np.int64)
+            arr = raw.astype(np.float32) / (65535.0 if raw.max(initial=0) > 255 else 255.0)
+            bits = 16
+        elif mode == "F":
+            arr = np.asarray(im, dtype=np.float32)
+            bits = 32
+        else:
+            has_alpha = mode in ("RGBA", "LA", "PA", "La", "RGBa") or "transparency" in im.info
+            if mode in ("L", "LA", "1"):
+                arr = np.asarray(im.convert("LA" if has_alpha else "L"), dtype=np.float32) / 255.0
+            else:
+                arr = np.asarray(im.convert("RGBA" if has_alpha else "RGB"), dtype=np.float32) / 255.0
+            bits = 8
+    if arr.ndim == 2:
+        arr = arr[:, :, None]
+    h, w, c = arr.shape
+    out = np.ones((h, w, 4), np.float32)
+    if c in (1, 2):
+        out[:, :, :3] = arr[:, :, :1]
+        if c == 2:
+            out[:, :, 3] = arr[:, :, 1]
+    else:
+        out[:, :, :3] = arr[:, :, :3]
+        if c >= 4:
+            out[:, :, 3] = arr[:, :, 3]
+    return _Image(out, bits)
+
+
+def _wrap_index(i: np.ndarray, n: int, mode: str) -> tuple[np.ndarray, np.ndarray]:
+    """Wrapped integer texel indices and a mask of texels that exist (False for 'black')."""
+    if mode == "clamp":
+        return np.clip(i, 0, n - 1), np.ones(i.shape, bool)
+    if mode == "mirror":
+        period = 2 * n
+        m = np.mod(i, period)
+        return np.where(m < n, m, period - 1 - m), np.ones(i.shape, bool)
+    if mode == "black":
+        inside = (i >= 0) & (i < n)
+        return np.clip(i, 0, n - 1), inside
+    return np.mod(i, n), np.ones(i.shape, bool)
+
+
+def sample_bilinear(pixels: np.ndarray, uv: np.ndarray, wrap_s: str = "repeat", wrap_t: str = "repeat"
+                    ) -> np.ndarray:
+    """Bilinear lookup of [H, W, C] ``pixels`` at [K, 2] texture coordinates.
+
+    USD's st has t = 0 at the bottom row of the image; texel centres are at (i + 0.5) / W.
+    """
+    h, w = pixels.shape[:2]
+    x = uv[:, 0].astype(np.float64) * w - 0.5
+    y = (1.0 - uv[:, 1].astype(np.float64)) * h - 0.5
+    x0 = np.floor(x)
+    y0 = np.floor(y)
+    fx = (x - x0)[:, None]
+    fy = (y - y0)[:, None]
+    x0 = x0.astype(np.int64)
+    y0 = y0.astype(np.int64)
+    xa, ma = _wrap_index(x0, w, wrap_s)
+    xb, mb = _wrap_index(x0 + 1, w, wrap_s)
+    ya, na = _wrap_index(y0, h, wrap_t)
+    yb, nb = _wrap_index(y0 + 1, h, wrap_t)
+
+    def tex(yy, xx, mask):
+        return pixels[yy, xx].astype(np.float64) * mask[:, None]
+
+    top = tex(ya, xa, ma & na) * (1 - fx) + tex(ya, xb, mb & na) * fx
+    bottom = tex(yb, xa, ma & nb) * (1 - fx) + tex(yb, xb, mb & nb) * fx
+    return top * (1 - fy) + bottom * fy
+
+
+# --- per-mesh context for primvar lookups ---------------------------------------------------
+
+
+@dataclass
+class _MeshContext:
+    prim: Usd.Prim
+    path: str
+    counts: np.ndarray        # [P] vertices per polygon
+    fvi: np.ndarray           # [C] face-vertex indices
+    corners: np.ndarray       # [T, 3] triangle corners (indices into fvi)
+    tri_poly: np.ndarray      # [T] polygon of each triangle
+    num_points: int
+
+
+_CHANNELS = {"rgb": (0, 1, 2), "r": (0, 0, 0), "g": (1, 1, 1), "b": (2, 2, 2), "a": (3, 3, 3),
+             "rgba": (0, 1, 2)}
+
+
+class _Source:
+    """A shader input's value as a function of the surface point."""
+
+    def mean(self) -> np.ndarray:
+        raise NotImplementedError
+
+    def per_face(self, reader: _Reader, ctx: _MeshContext, sel: np.ndarray) -> np.ndarray | None:
+        """[T, n] values of the selected triangles, or None when constant (use `mean`)."""
+        return None
+
+
+@dataclass
+class _Const(_Source):
+    value: np.ndarray
+
+    def mean(self) -> np.ndarray:
+        return self.value
+
+
+@dataclass
+class _PrimvarSource(_Source):
+    shader_path: str
+    varname: str
+    fallback: np.ndarray
+    width: int
+
+    def mean(self) -> np.ndarray:
+        return self.fallback
+
+    def corner_values(self, reader: _Reader, ctx: _MeshContext, sel: np.ndarray
+                      ) -> tuple[np.ndarray, bool] | None:
+        """([T, 3, n] per corner or [T, n] per face, is_per_corner) or None when absent."""
+        return reader.primvar_values(ctx, self.varname, sel, self.width)
+
+    def per_face(self, reader: _Reader, ctx: _MeshContext, sel: np.ndarray) -> np.ndarray | None:
+        found = self.corner_values(reader, ctx, sel)
+        if found is None:
+            if self.varname != "displayColor" or not reader.ours:
+                reader.warn(ctx.path, f"primvar {self.varname!r} read by {self.shader_path} is missing; "
+                                      "used the reader's fallback")
+            return None
+        values, per_corner = found
+        return values.mean(axis=1) if per_corner else values
+
+
+@dataclass
+class _Transform2d(_Source):
+    inner: _Source
+    scale: np.ndarray
+    rotation_deg: float
+    translation: np.ndarray
+
+    def _apply(self, st: np.ndarray) -> np.ndarray:
+        a = math.radians(self.rotation_deg)
+        c, s = math.cos(a), math.sin(a)
+        scaled = st * self.scale
+        rot = np.stack([c * scaled[..., 0] - s * scaled[..., 1], s * scaled[..., 0] + c * scaled[..., 1]], -1)
+        return rot + self.translation
+
+    def mean(self) -> np.ndarray:
+        return self._apply(self.inner.mean())
+
+    def corner_values(self, reader: _Reader, ctx: _MeshContext, sel: np.ndarray):
+        if isinstance(self.inner, (_PrimvarSource, _Transform2d)):
+            found = self.inner.corner_values(reader, ctx, sel)
+            if found is not None:
+                return self._apply(found[0]), found[1]
+        return None
+
+
+@dataclass
+class _TextureSource(_Source):
+    shader_path: str
+    image: np.ndarray | None     # decoded [H, W, 4] or None when it could not be loaded
+    st: _Source
+    scale: np.ndarray
+    bias: np.ndarray
+    fallback: np.ndarray         # [4] used when the image is missing
+    wrap_s: str
+    wrap_t: str
+    channels: tuple[int, ...]
+
+    def mean(self) -> np.ndarray:
+        if self.image is None:
+            return self.fallback[list(self.channels)]
+        m = self.image.reshape(-1, 4).mean(axis=0) * self.scale + self.bias
+        return m[list(self.channels)]
+
+    def per_face(self, reader: _Reader, ctx: _MeshContext, sel: np.ndarray) -> np.ndarray | None:
+        if self.image is None:
+            return None
+        found = None
+        if isinstance(self.st, (_PrimvarSource, _Transform2d)):
+            found = self.st.corner_values(reader, ctx, sel)
+            if found is None:
+                reader.warn(ctx.path, f"no texture coordinates for {self.shader_path}; "
+                                      "sampled at the st reader's fallback")
+        if found is None:
+            uv = np.broadcast_to(np.asarray(self.st.mean(), np.float64)[:2], (len(sel), 2))
+            samples = sample_bilinear(self.image, np.ascontiguousarray(uv), self.wrap_s, self.wrap_t)
+            samples = samples.reshape(len(sel), 4)
+        else:
+            uv, per_corner = found
+            if per_corner:
+                pts = np.concatenate([uv, uv.mean(axis=1, keepdims=True)], axis=1)  # [T, 4, 2]
+                flat = sample_bilinear(self.image, pts.reshape(-1, 2), self.wrap_s, self.wrap_t)
+                samples = flat.reshape(len(sel), 4, 4).mean(axis=1)
+            else:
+                samples = sample_bilinear(self.image, uv.reshape(-1, 2), self.wrap_s, self.wrap_t)
+        values = samples * self.scale + self.bias
+        return values[:, list(self.channels)]
+
+
+# --- the reader -----------------------------------------------------------------------------
+
+
+@dataclass
+class _MaterialInfo:
+    name: str                 # key in scene.materials
+    diffuse: _Source
+
+
+class _Reader:
+    def __init__(self, stage: Usd.Stage, path: Path) -> None:
+        self.stage = stage
+        self.path = path
+        self.time = Usd.TimeCode.Default()
+        self.xf_cache = UsdGeom.XformCache(self.time)
+        self.xf_cache_early: UsdGeom.XformCache | None = None
+        self._sampled_xform: dict[str, bool] = {}
+        self.warnings: list[str] = []
+        self._warned: set[str] = set()
+        self.scene = Scene()
+        self.ours = False
+        self.materials: dict[str, _MaterialInfo] = {}
+        self.images: dict[tuple[str, bool], np.ndarray | None] = {}
+        self.mesh_names: set[str] = set()
+        self.light_names: set[str] = set()
+        self.camera_names: set[str] = set()
+        self.mesh_sources: dict[str, str] = {}
+        self.default_material: str | None = None
+        self._next_suffix: dict[int, dict[str, int]] = {}
+
+    # -- warnings and names --
+
+    def warn(self, prim_path: str, message: str) -> None:
+        text = f"{prim_path}: {message}"
+        if text in self._warned:
+            return
+        self._warned.add(text)
+        self.warnings.append(text)
+        warnings.warn(text, UsdReadWarning, stacklevel=4)
+
+    def _unique(self, name: str, taken: set[str]) -> str:
+        return unique_name(name, taken, self._next_suffix.setdefault(id(taken), {}))
+
+    # -- stage level --
+
+    def read(self) -> Scene:
+        stage = self.stage
+        layer_data = dict(stage.GetRootLayer().customLayerData)
+        scene_json = layer_data.get(SCENE_KEY)
+        self.ours = isinstance(scene_json, str)
+        root = "/"
+        for err in stage.GetCompositionErrors():
+            site = re.search(r"<(/[^>]*)>\s*$", str(err.rootSite))
+            self.warn(site.group(1) if site else root, f"composition error: {' '.join(str(err).split())}")
+
+        up = UsdGeom.GetStageUpAxis(stage)
+        if not stage.HasAuthoredMetadata("upAxis"):
+            self.warn(root, f"upAxis is not authored; used the USD fallback {up!r}")
+        mpu = float(UsdGeom.GetStageMetersPerUnit(stage))
+        if not stage.HasAuthoredMetadata("metersPerUnit"):
+            self.warn(root, f"metersPerUnit is not authored; used the USD fallback {mpu} (centimetres)")
+        if not mpu > 0:
+            self.warn(root, f"metersPerUnit {mpu} is not positive; used 1")
+            mpu = 1.0
+        conv = np.eye(4)
+        conv[:3, :3] = mpu * (_Y_TO_Z if up == UsdGeom.Tokens.y else np.eye(3))
+        self.conversion = conv
+
+        predicate = Usd.TraverseInstanceProxies(Usd.PrimDefaultPredicate)
+        it = iter(Usd.PrimRange.Stage(stage, predicate))
+        for prim in it:
+            if self._skip_subtree(prim):
+                it.PruneChildren()
+                continue
+            if prim.IsA(UsdGeom.Mesh):
+                self._read_mesh(prim)
+            elif prim.IsA(UsdGeom.PointInstancer):
+                self.warn(str(prim.GetPath()), "PointInstancer is not supported; skipped it and its prototypes")
+                it.PruneChildren()
+            elif prim.IsA(UsdGeom.Gprim):
+                self.warn(str(prim.GetPath()), f"{prim.GetTypeName()} is not supported (only UsdGeom.Mesh); skipped")
+            elif prim.HasAPI(UsdLux.LightAPI):
+                self._read_light(prim)
+            elif prim.IsA(UsdLux.LightFilter):
+                self.warn(str(prim.GetPath()), f"light filter {prim.GetTypeName()} is not supported; skipped")
+            elif prim.IsA(UsdGeom.Camera) and not self.ours:
+                self._read_camera(prim)
+
+        if self.ours:
+            self._restore_ours(scene_json)
+        else:
+            self.scene.metadata = {
+                "source_file": str(self.path),
+                "source_up_axis": str(up),
+                "source_meters_per_unit": mpu,
+                "mesh_prims": dict(self.mesh_sources),
+            }
+        if not self.scene.meshes:
+            self.warn(root, "the stage has no readable UsdGeom.Mesh")
+        self.scene.metadata["reader_warnings"] = list(self.warnings)
+        return self.scene
+
+    def _restore_ours(self, scene_json: str) -> None:
+        try:
+            data = json.loads(scene_json)
+        except json.JSONDecodeError:
+            self.warn("/", f"customLayerData {SCENE_KEY!r} is not valid JSON; rooms, openings and metadata lost")
+            return
+        scene = self.scene
+        scene.rooms = [Room(**r) for r in data.get("rooms", [])]
+        scene.openings = [Opening(kind=o["kind"], lo=tuple(o["lo"]), hi=tuple(o["hi"]),
+                                  rooms=tuple(o["rooms"])) for o in data.get("openings", [])]
+        solids: list[Any] = []
+        for s in data.get("solids", []):
+            s = dict(s)
+            kind = s.pop("type")
+            if kind == "box":
+                solids.append(Box(center=tuple(s["center"]), half=tuple(s["half"]), yaw=s["yaw"]))
+            elif kind == "cylinder":
+                solids.append(Cylinder(center=tuple(s["center"]), radius=s["radius"],
+                                       half_height=s["half_height"], inner_radius=s["inner_radius"]))
+            elif kind == "ball":
+                solids.append(Ball(center=tuple(s["center"]), radius=s["radius"]))
+            else:
+                self.warn("/", f"unknown solid type {kind!r} in {SCENE_KEY}; skipped")
+        scene.solids = solids
+        scene.cameras = [Camera(name=c["name"], position=tuple(c["position"]), target=tuple(c["target"]),
+                                up=tuple(c["up"]), fov_deg=c["fov_deg"], room=c["room"])
+                         for c in data.get("cameras", [])]
+        meta = data.get("metadata", {})
+        scene.metadata = dict(meta) if isinstance(meta, dict) else {"metadata": meta}
+
+    def _skip_subtree(self, prim: Usd.Prim) -> bool:
+        if not prim.IsA(UsdGeom.Imageable):
+            return False
+        img = UsdGeom.Imageable(prim)
+        vis = img.GetVisibilityAttr()
+        if vis.HasAuthoredValue() and vis.Get(self.time) == UsdGeom.Tokens.invisible:
+            self.warn(str(prim.GetPath()), "invisible; skipped with its descendants")
+            return True
+        purpose = img.GetPurposeAttr()
+        if purpose.HasAuthoredValue() and purpose.Get() in (UsdGeom.Tokens.guide, UsdGeom.Tokens.proxy):
+            self.warn(str(prim.GetPath()), f"purpose {purpose.Get()!r}; skipped with its descendants "
+                                           "(only default and render purpose are read)")
+            return True
+        return False
+
+    # -- transforms --
+
+    def _get(self, attr: Usd.Attribute, what: str, path: str) -> Any:
+        value = attr.Get(self.time)
+        if value is None and attr.GetNumTimeSamples() > 0:
+            self.warn(path, f"{what} has only time samples; read its earliest sample")
+            value = attr.Get(Usd.TimeCode.EarliestTime())
+        return value
+
+    def _has_sampled_only_xform(self, prim: Usd.Prim) -> bool:
+        key = str(prim.GetPath())
+        if key in self._sampled_xform:
+            return self._sampled_xform[key]
+        found = False
+        if prim.IsA(UsdGeom.Xformable):
+            for op in UsdGeom.Xformable(prim).GetOrderedXformOps():
+                attr = op.GetAttr()
+                if attr.GetNumTimeSamples() > 0 and attr.Get(self.time) is None:
+                    found = True
+                    break
+        parent = prim.GetParent()
+        if not found and parent and not parent.IsPseudoRoot():
+            found = self._has_sampled_only_xform(parent)
+        self._sampled_xform[key] = found
+        return found
+
+    def world(self, prim: Usd.Prim) -> np.ndarray:
+        """[4, 4] column-vector local -> gi-bench world (stage up axis and units applied)."""
+        if self._has_sampled_only_xform(prim):
+            self.warn(str(prim.GetPath()), "transform has only time samples; read at the earliest sample")
+            if self.xf_cache_early is None:
+                self.xf_cache_early = UsdGeom.XformCache(Usd.TimeCode.EarliestTime())
+            m = self.xf_cache_early.GetLocalToWorldTransform(prim)
+        else:
+            m = self.xf_cache.GetLocalToWorldTransform(prim)
+        return self.conversion @ np.array(m, dtype=np.float64).T
+
+    # -- primvars --
+
+    def primvar_values(self, ctx: _MeshContext, name: str, sel: np.ndarray, width: int
+                       ) -> tuple[np.ndarray, bool] | None:
+        """Values of primvar ``name`` at the selected triangles.
+
+        Returns ([T, 3, width] per corner, True) or ([T, width] per face, False); None when
+        the mesh has no such primvar (or it cannot be used, with a warning).
+        """
+        pv = UsdGeom.PrimvarsAPI(ctx.prim).FindPrimvarWithInheritance(name)
+        if not pv or not pv.HasValue():
+            return None
+        raw = pv.ComputeFlattened(self.time)
+        if raw is None:
+            return None
+        values = np.asarray(raw, dtype=np.float64)
+        values = values.reshape(len(values), -1) if values.ndim else values.reshape(1, 1)
+        if pv.GetElementSize() != 1:
+            self.warn(ctx.path, f"primvar {name!r} has elementSize {pv.GetElementSize()}; not supported, ignored")
+            return None
+        n = values.shape[1]
+        if n == 0:
+            return None
+        if n < width:
+            values = np.concatenate([values, np.repeat(values[:, -1:], width - n, axis=1)], axis=1)
+        values = values[:, :width]
+        interp = pv.GetInterpolation()
+        expected = {
+            UsdGeom.Tokens.constant: 1,
+            UsdGeom.Tokens.uniform: len(ctx.counts),
+            UsdGeom.Tokens.vertex: ctx.num_points,
+            UsdGeom.Tokens.varying: ctx.num_points,
+            UsdGeom.Tokens.faceVarying: len(ctx.fvi),
+        }.get(interp)
+        if expected is None or len(values) < expected:
+            self.warn(ctx.path, f"primvar {name!r} has {len(values)} values for {interp} interpolation "
+                                f"(needs {expected}); ignored")
+            return None
+        if interp == UsdGeom.Tokens.constant:
+            return np.broadcast_to(values[0], (len(sel), width)).copy(), False
+        if interp == UsdGeom.Tokens.uniform:
+            return values[ctx.tri_poly[sel]], False
+        corners = ctx.corners[sel]
+        if interp == UsdGeom.Tokens.faceVarying:
+            return values[corners], True
+        return values[ctx.fvi[corners]], True
+
+    # -- meshes --
+
+    def _read_mesh(self, prim: Usd.Prim) -> None:
+        path = str(prim.GetPath())
+        mesh = UsdGeom.Mesh(prim)
+        points = self._get(mesh.GetPointsAttr(), "points", path)
+        counts = self._get(mesh.GetFaceVertexCountsAttr(), "faceVertexCounts", path)
+        fvi = self._get(mesh.GetFaceVertexIndicesAttr(), "faceVertexIndices", path)
+        if points is None or counts is None or fvi is None or len(points) == 0 or len(counts) == 0:
+            self.warn(path, "mesh has no points or faces; skipped")
+            return
+        points = np.asarray(points, dtype=np.float32).reshape(-1, 3)
+        counts = np.asarray(counts, dtype=np.int64)
+        fvi = np.asarray(fvi, dtype=np.int64)
+        if int(counts.sum()) != len(fvi) or (counts < 0).any():
+            self.warn(path, f"faceVertexCounts sum to {int(counts.sum())} but there are {len(fvi)} "
+                            "faceVertexIndices; skipped")
+            return
+        if len(fvi) and (fvi.min() < 0 or fvi.max() >= len(points)):
+            self.warn(path, f"faceVertexIndices out of range for {len(points)} points; skipped")
+            return
+        if prim.HasAPI(UsdLux.MeshLightAPI):
+            self.warn(path, "MeshLightAPI emission is not supported; read the geometry only")
+
+        keep = counts >= 3
+        if (~keep).any():
+            self.warn(path, f"{int((~keep).sum())} faces with fewer than 3 vertices dropped")
+        finite = np.isfinite(points).all(axis=1)
+        if not finite.all():
+            bad_corner = ~finite[fvi]
+            poly_of_corner = np.repeat(np.arange(len(counts)), counts)
+            bad_poly = np.bincount(poly_of_corner, weights=bad_corner, minlength=len(counts)) > 0
+            keep &= ~bad_poly
+            self.warn(path, f"{int((~finite).sum())} points are not finite; {int(bad_poly.sum())} faces "
+                            "using them dropped")
+        holes = mesh.GetHoleIndicesAttr().Get(self.time)
+        if holes is not None and len(holes):
+            holes = np.asarray(holes, np.int64)
+            holes = holes[(holes >= 0) & (holes < len(counts))]
+            keep[holes] = False
+            self.warn(path, f"{len(holes)} hole faces (holeIndices) dropped")
+        scheme = mesh.GetSubdivisionSchemeAttr().Get()
+        if scheme != UsdGeom.Tokens.none:
+            self.warn(path, f"subdivisionScheme {scheme!r}: read the control cage without subdivision")
+        corners, tri_poly = fan_triangulate(counts, keep)
+        if len(corners) == 0:
+            self.warn(path, "mesh has no triangles after dropping invalid faces; skipped")
+            return
+
+        xf = self.world(prim)
+        a3 = xf[:3, :3]
+        identity = np.array_equal(xf, np.eye(4))
+        det = float(np.linalg.det(a3))
+        if det == 0.0:
+            self.warn(path, "world transform is singular; skipped")
+            return
+        left = mesh.GetOrientationAttr().Get() == UsdGeom.Tokens.leftHanded
+        if left != (det < 0):
+            corners = corners[:, [0, 2, 1]]
+        world_points = points if identity else (points.astype(np.float64) @ a3.T + xf[:3, 3]).astype(np.float32)
+
+        ctx = _MeshContext(prim=prim, path=path, counts=counts, fvi=fvi, corners=corners,
+                           tri_poly=tri_poly, num_points=len(points))
+        normals, interp = self._mesh_normals(mesh, ctx)
+        normal_xf = None if identity else np.linalg.inv(a3).T
+
+        def xform_normals(n: np.ndarray) -> np.ndarray:
+            n = np.asarray(n, np.float64)
+            if normal_xf is not None:
+                n = n @ normal_xf.T
+            length = np.linalg.norm(n, axis=1)
+            if normal_xf is None and np.all(np.abs(length - 1.0) < 1e-6):
+                return np.asarray(n, np.float32)
+            return _normalize(n).astype(np.float32)
+
+        if interp in (UsdGeom.Tokens.vertex, UsdGeom.Tokens.varying):
+            verts, faces = world_points, fvi[corners]
+            vnormals = xform_normals(normals)
+            unwelded = False
+        elif interp == UsdGeom.Tokens.constant:
+            verts, faces = world_points, fvi[corners]
+            vnormals = np.broadcast_to(xform_normals(normals[:1]), verts.shape).copy()
+            unwelded = False
+        elif interp in (UsdGeom.Tokens.faceVarying, UsdGeom.Tokens.uniform):
+            verts, faces = world_points[fvi], corners
+            if interp == UsdGeom.Tokens.uniform:
+                normals = normals[np.repeat(np.arange(len(counts)), counts)]
+            vnormals = xform_normals(normals)
+            unwelded = True
+        else:  # flat: one vertex per polygon corner, normal of the polygon's winding
+            verts, faces = world_points[fvi], corners
+            raw = _face_normals_raw(verts, faces)
+            poly_n = np.stack([np.bincount(tri_poly, weights=raw[:, c], minlength=len(counts))
+                               for c in range(3)], axis=1)
+            vnormals = _normalize(poly_n)[np.repeat(np.arange(len(counts)), counts)].astype(np.float32)
+            unwelded = True
+
+        groups = self._material_groups(prim, path, len(counts))
+        tri_group = groups[0][tri_poly]
+        codes = np.unique(tri_group)
+        dropped = bool((~keep).any())
+        base_name = self._ours_str(prim, "gibench:name") or prim.GetName()
+        for code in codes:
+            sel = np.nonzero(tri_group == code)[0] if len(codes) > 1 else np.arange(len(faces))
+            material = groups[1][int(code)]
+            sub_faces = faces[sel]
+            if len(codes) > 1 or dropped or unwelded:
+                used, inverse = np.unique(sub_faces.reshape(-1), return_inverse=True)
+                if len(used) == len(verts):
+                    sub_verts, sub_normals = verts, vnormals
+                else:
+                    sub_verts, sub_normals = verts[used], vnormals[used]
+                    sub_faces = inverse.reshape(-1, 3)
+            else:
+                sub_verts, sub_normals = verts, vnormals
+            suffix = ""
+            if len(codes) > 1:
+                suffix = "_" + (groups[2][int(code)] or "unassigned")
+            self._emit_mesh(prim, path, base_name + suffix, ctx, sel, sub_verts, sub_faces, sub_normals,
+                            material)
+
+    def _emit_mesh(self, prim: Usd.Prim, path: str, name: str, ctx: _MeshContext, sel: np.ndarray,
+                   verts: np.ndarray, faces: np.ndarray, normals: np.ndarray,
+                   material: UsdShade.Material | None) -> None:
+        face_albedo = None
+        if material is not None:
+            info = self._material(material)
+            mat_name = info.name
+            per_face = info.diffuse.per_face(self, ctx, sel)
+            if per_face is not None:
+                face_albedo = self._clip(per_face, 0.0, 1.0, path, "per-face albedo")
+        else:
+            mat_name = self._default_material()
+            found = self.primvar_values(ctx, "displayColor", sel, 3)
+            if found is None:
+                self.warn(path, "no bound material and no displayColor; used grey albedo 0.5")
+            else:
+                values, per_corner = found
+                face_albedo = self._clip(values.mean(axis=1) if per_corner else values, 0.0, 1.0, path,
+                                         "displayColor albedo")
+        exposed = None
+        category, room = "object", -1
+        if self.ours:
+            category = self._ours_str(prim, "gibench:category") or "object"
+            room_attr = prim.GetAttribute("gibench:room")
+            room = int(room_attr.Get()) if room_attr and room_attr.HasValue() else -1
+            pv = UsdGeom.PrimvarsAPI(prim).GetPrimvar("gibench:exposed")
+            if pv and pv.HasValue():
+                mask = np.asarray(pv.Get(), bool)
+                if len(mask) == len(ctx.counts):
+                    exposed = mask[ctx.tri_poly[sel]]
+        verts, faces, normals, flipped, unwelded = make_normals_agree(verts, faces, normals)
+        if flipped or unwelded:
+            self.warn(path, f"normals disagreed with the face winding: {flipped} vertex normals flipped, "
+                            f"{unwelded} faces given flat normals")
+        unique = self._unique(name, self.mesh_names)
+        self.mesh_sources[unique] = path
+        self.scene.meshes.append(Mesh(name=unique, vertices=verts, faces=faces, normals=normals,
+                                      material=mat_name, face_albedo=face_albedo, exposed=exposed,
+                                      category=category, room=room))
+
+    def _mesh_normals(self, mesh: UsdGeom.Mesh, ctx: _MeshContext) -> tuple[np.ndarray | None, str | None]:
+        pv = UsdGeom.PrimvarsAPI(mesh.GetPrim()).GetPrimvar("normals")
+        if pv and pv.HasAuthoredValue():
+            values = pv.ComputeFlattened(self.time)
+            interp = pv.GetInterpolation()
+        else:
+            attr = mesh.GetNormalsAttr()
+            if not attr.HasAuthoredValue():
+                return None, None
+            values = self._get(attr, "normals", ctx.path)
+            interp = mesh.GetNormalsInterpolation()
+        if values is None or len(values) == 0:
+            return None, None
+        values = np.asarray(values, np.float32).reshape(-1, 3)
+        expected = {
+            UsdGeom.Tokens.constant: 1,
+            UsdGeom.Tokens.uniform: len(ctx.counts),
+            UsdGeom.Tokens.vertex: ctx.num_points,
+            UsdGeom.Tokens.varying: ctx.num_points,
+            UsdGeom.Tokens.faceVarying: len(ctx.fvi),
+        }.get(interp)
+        if expected is None or len(values) < expected:
+            self.warn(ctx.path, f"{len(values)} normals for {interp} interpolation (needs {expected}); "
+                                "computed flat normals instead")
+            return None, None
+        return values[:expected], interp
+
+    def _ours_str(self, prim: Usd.Prim, name: str) -> str | None:
+        if not self.ours:
+            return None
+        attr = prim.GetAttribute(name)
+        if attr and attr.HasValue():
+            return str(attr.Get())
+        return None
+
+    def _clip(self, values: np.ndarray, lo: float, hi: float | None, path: str, what: str) -> np.ndarray:
+        values = np.asarray(values, np.float64)
+        if not np.isfinite(values).all():
+            self.warn(path, f"{what} has non-finite values; set to {lo}")
+            values = np.where(np.isfinite(values), values, lo)
+        clipped = np.clip(values, lo, hi)
+        if np.any(np.abs(clipped - values) > 1e-6):
+            bound = f"[{lo}, {hi}]" if hi is not None else f">= {lo}"
+            self.warn(path, f"{what} outside {bound}; clipped")
+        return clipped.astype(np.float32)
+
+    # -- materials --
+
+    def _material_groups(self, prim: Usd.Prim, path: str, num_faces: int
+                         ) -> tuple[np.ndarray, list[UsdShade.Material | None], list[str]]:
+        """Per-polygon group code, the material of each code, and each code's subset name."""
+        api = UsdShade.MaterialBindingAPI(prim)
+        bound, _ = api.ComputeBoundMaterial()
+        materials: list[UsdShade.Material | None] = [bound if bound else None]
+        names = [""]
+        codes = np.zeros(num_faces, np.int64)
+        assigned = np.zeros(num_faces, bool)
+        by_path: dict[str, int] = {str(bound.GetPath()) if bound else "": 0}
+        for subset in api.GetMaterialBindSubsets():
+            spath = str(subset.GetPrim().GetPath())
+            if subset.GetElementTypeAttr().Get() != UsdGeom.Tokens.face:
+                self.warn(spath, "GeomSubset element type is not 'face'; ignored")
+                continue
+            mat, _ = UsdShade.MaterialBindingAPI(subset.GetPrim()).ComputeBoundMaterial()
+            idx = np.asarray(subset.GetIndicesAttr().Get(self.time) or [], np.int64)
+            bad = (idx < 0) | (idx >= num_faces)
+            if bad.any():
+                self.warn(spath, f"{int(bad.sum())} subset indices out of range; ignored")
+                idx = idx[~bad]
+            if assigned[idx].any():
+                self.warn(spath, f"{int(assigned[idx].sum())} faces already in another materialBind subset; "
+                                 "this subset's material wins")
+            assigned[idx] = True
+            key = str(mat.GetPath()) if mat else ""
+            if key not in by_path:
+                by_path[key] = len(materials)
+                materials.append(mat if mat else None)
+                names.append(subset.GetPrim().GetName())
+            codes[idx] = by_path[key]
+        return codes, materials, names
+
+    def _default_material(self) -> str:
+        if self.default_material is None:
+            name = unique_name("default", set(self.scene.materials), {})
+            self.scene.materials[name] = Material(name=name, albedo=DEFAULT_ALBEDO)
+            self.default_material = name
+        return self.default_material
+
+    def _add_material(self, base: str, material: Material) -> str:
+        """Add under a unique name; merge with an identical material of the same base name."""
+        values = (material.albedo, material.emission, material.roughness, material.metallic)
+        candidate, k = base, 1
+        while candidate in self.scene.materials:
+            other = self.scene.materials[candidate]
+            if (other.albedo, other.emission, other.roughness, other.metallic) == values and not self.ours:
+                return candidate
+            candidate = f"{base}_{k}"
+            k += 1
+        material.name = candidate if not self.ours else material.name
+        self.scene.materials[candidate] = material
+        return candidate
+
+    def _material(self, material: UsdShade.Material) -> _MaterialInfo:
+        key = str(material.GetPath())
+        if key in self.materials:
+            return self.materials[key]
+        prim = material.GetPrim()
+        surface, _, _ = material.ComputeSurfaceSource()
+        shader_id = surface.GetShaderId() if surface else None
+        albedo_src: _Source = _Const(np.array(DEFAULT_ALBEDO))
+        emission = (0.0, 0.0, 0.0)
+        roughness: float | None = None
+        metallic: float | None = None
+        if not surface:
+            self.warn(key, "material has no universal surface output (UsdPreviewSurface); used grey albedo 0.5")
+        elif shader_id != "UsdPreviewSurface":
+            self.warn(key, f"surface shader {surface.GetPath()} is {shader_id!r}, not UsdPreviewSurface; "
+                           "used grey albedo 0.5")
+        else:
+            spath = str(surface.GetPath())
+            albedo_src = self._input_source(surface, "diffuseColor", _PS_DIFFUSE, 3, key,
+                                            missing=DEFAULT_ALBEDO)
+            emission_src = self._input_source(surface, "emissiveColor", (0.0, 0.0, 0.0), 3, key,
+                                              missing=(0.0, 0.0, 0.0))
+            if not isinstance(emission_src, _Const):
+                self.warn(key, "spatially varying emissiveColor reduced to its mean")
+            emission = tuple(_f32(x) for x in self._clip(emission_src.mean(), 0.0, None, key, "emissiveColor"))
+            spec_wf = self._const_input(surface, "useSpecularWorkflow", 0, key)
+            spec_color = self._const_input(surface, "specularColor", (0.0, 0.0, 0.0), key)
+            rough_authored = self._is_authored(surface, "roughness")
+            metal_authored = self._is_authored(surface, "metallic")
+            rough = _f32(self._float_input(surface, "roughness", _PS_ROUGHNESS, key))
+            metal = _f32(self._float_input(surface, "metallic", _PS_METALLIC, key))
+            if int(spec_wf) == 1:
+                if max(spec_color) <= 0.0:
+                    roughness, metallic = None, None  # the Lambertian pattern
+                else:
+                    self.warn(key, "specular workflow with a non-black specularColor approximated as a "
+                                   f"dielectric of roughness {rough:g}")
+                    roughness, metallic = rough, None
+            elif self.ours:
+                roughness = rough if rough_authored else None
+                metallic = metal if metal_authored else None
+            else:
+                roughness, metallic = rough, metal
+            if roughness is not None:
+                roughness = float(min(max(roughness, 0.0), 1.0))
+            if metallic is not None:
+                metallic = float(min(max(metallic, 0.0), 1.0))
+            self._warn_ignored_inputs(surface, spath)
+        albedo = tuple(_f32(x) for x in self._clip(np.asarray(albedo_src.mean(), np.float64), 0.0, 1.0,
+                                                    key, "diffuseColor"))
+        base = self._ours_str(prim, "gibench:key") or prim.GetName()
+        mat = Material(name=self._ours_str(prim, "gibench:name") or base, albedo=albedo, emission=emission,
+                       roughness=roughness, metallic=metallic)
+        name = self._add_material(base, mat)
+        info = _MaterialInfo(name=name, diffuse=albedo_src)
+        self.materials[key] = info
+        return info
+
+    def _warn_ignored_inputs(self, surface: UsdShade.Shader, spath: str) -> None:
+        opacity = surface.GetInput("opacity")
+        if opacity and (opacity.HasConnectedSource() or
+                        (opacity.GetAttr().HasAuthoredValue() and float(opacity.Get()) < 1.0)):
+            self.warn(spath, "opacity below 1 is not supported; treated as opaque")
+        for name, what in (("normal", "normal map"), ("displacement", "displacement"),
+                           ("clearcoat", "clearcoat")):
+            inp = surface.GetInput(name)
+            if not inp:
+                continue
+            if inp.HasConnectedSource() or (name == "clearcoat" and inp.GetAttr().HasAuthoredValue()
+                                            and float(inp.Get()) > 0.0):
+                self.warn(spath, f"{what} is not supported; ignored")
+
+    @staticmethod
+    def _is_authored(shader: UsdShade.Shader, name: str) -> bool:
+        inp = shader.GetInput(name)
+        return bool(inp) and bool(inp.GetValueProducingAttributes(False))
+
+    def _const_input(self, shader: UsdShade.Shader, name: str, default: Any, where: str) -> Any:
+        inp = shader.GetInput(name)
+        if not inp:
+            return default
+        attrs = inp.GetValueProducingAttributes(False)
+        if not attrs:
+            return default
+        attr = attrs[0]
+        if UsdShade.Utils.GetType(attr.GetName()) == UsdShade.AttributeType.Output:
+            self.warn(where, f"{shader.GetPath()}.inputs:{name} is connected to a shader; not supported, "
+                             "used its default")
+            return default
+        value = attr.Get(self.time)
+        if value is None:
+            return default
+        return tuple(value) if isinstance(value, (Gf.Vec3f, Gf.Vec3d)) else value
+
+    def _float_input(self, shader: UsdShade.Shader, name: str, default: float, where: str) -> float:
+        src = self._input_source(shader, name, (default,), 1, where, missing=(default,))
+        if not isinstance(src, _Const):
+            self.warn(where, f"spatially varying {name} reduced to its mean")
+        return float(np.asarray(src.mean()).reshape(-1)[0])
+
+    def _input_source(self, shader: UsdShade.Shader, name: str, default: tuple, width: int, where: str,
+                      missing: tuple) -> _Source:
+        """The source of a shader input: a constant, a primvar reader or a texture."""
+        inp = shader.GetInput(name)
+        if not inp:
+            return _Const(np.asarray(default, np.float64))
+        attrs = inp.GetValueProducingAttributes(False)
+        if not attrs:
+            return _Const(np.asarray(default, np.float64))
+        attr = attrs[0]
+        if UsdShade.Utils.GetType(attr.GetName()) != UsdShade.AttributeType.Output:
+            value = attr.Get(self.time)
+            if value is None:
+                return _Const(np.asarray(default, np.float64))
+            arr = np.asarray(value, np.float64).reshape(-1)
+            if len(arr) < width:
+                arr = np.repeat(arr[:1], width)
+            return _Const(arr[:width])
+        return self._shader_output_source(UsdShade.Shader(attr.GetPrim()),
+                                          UsdShade.Utils.GetBaseNameAndType(attr.GetName())[0],
+                                          width, where, missing)
+
+    def _shader_output_source(self, node: UsdShade.Shader, output: str, width: int, where: str,
+                              missing: tuple) -> _Source:
+        npath = str(node.GetPath())
+        node_id = node.GetShaderId() if node else None
+        if node_id is None:
+            self.warn(npath, "connected node has no info:id; not supported, used a neutral value")
+            return _Const(np.asarray(missing, np.float64))
+        node_id = str(node_id)
+        if node_id.startswith("UsdPrimvarReader_"):
+            varname = self._const_input(node, "varname", "", where)
+            fb_width = {"float": 1, "float2": 2, "float3": 3, "normal": 3, "point": 3, "vector": 3,
+                        "float4": 4, "int": 1}.get(node_id.split("_", 1)[1], width)
+            fallback = self._const_input(node, "fallback", (0.0,) * fb_width, where)
+            fb = np.asarray(fallback, np.float64).reshape(-1)
+            fb = np.resize(fb, width) if len(fb) != width else fb
+            return _PrimvarSource(shader_path=npath, varname=str(varname), fallback=fb, width=width)
+        if node_id == "UsdUVTexture":
+            return self._texture_source(node, output, width, where, missing)
+        if node_id == "UsdTransform2d":
+            inner = self._input_source(node, "in", (0.0, 0.0), 2, where, missing=(0.0, 0.0))
+            scale = np.asarray(self._const_input(node, "scale", (1.0, 1.0), where), np.float64)
+            rotation = float(self._const_input(node, "rotation", 0.0, where))
+            translation = np.asarray(self._const_input(node, "translation", (0.0, 0.0), where), np.float64)
+            return _Transform2d(inner=inner, scale=scale, rotation_deg=rotation, translation=translation)
+        self.warn(npath, f"shader {node_id!r} is not supported (UsdPrimvarReader_*, UsdUVTexture, "
+                         "UsdTransform2d are); used a neutral value")
+        return _Const(np.asarray(missing, np.float64))
+
+    def _texture_source(self, node: UsdShade.Shader, output: str, width: int, where: str,
+                        missing: tuple) -> _Source:
+        npath = str(node.GetPath())
+        if width == 1:
+            channels = (_CHANNELS.get(output, (0, 0, 0))[0],)
+        else:
+            channels = _CHANNELS.get(output, (0, 1, 2))[:width]
+            if output not in _CHANNELS:
+                self.warn(npath, f"unknown UsdUVTexture output {output!r}; read rgb")
+        scale = np.asarray(self._const_input(node, "scale", (1.0, 1.0, 1.0, 1.0), where), np.float64)
+        bias = np.asarray(self._const_input(node, "bias", (0.0, 0.0, 0.0, 0.0), where), np.float64)
+        fb_inp = node.GetInput("fallback")
+        if fb_inp and fb_inp.GetAttr().HasAuthoredValue():
+            fallback = np.resize(np.asarray(fb_inp.Get(), np.float64).reshape(-1), 4)
+        else:  # a neutral value for this input, not the spec's black (0, 0, 0, 1)
+            m = np.asarray(missing, np.float64).reshape(-1)
+            fallback = np.full(4, m[0]) if len(m) == 1 else np.concatenate([m[:3], [1.0]])
+        wrap = []
+        for axis in ("wrapS", "wrapT"):
+            mode = str(self._const_input(node, axis, "useMetadata", where))
+            if mode not in ("repeat", "clamp", "mirror", "black", "useMetadata"):
+                self.warn(npath, f"{axis} {mode!r} unknown; used repeat")
+            wrap.append(mode if mode in ("clamp", "mirror", "black") else "repeat")
+        st_src = self._input_source(node, "st", (0.0, 0.0), 2, where, missing=(0.0, 0.0))
+        if isinstance(st_src, _Const):
+            self.warn(npath, "inputs:st is not connected to a primvar reader; sampled the texture at the "
+                             f"constant st {tuple(float(x) for x in st_src.value)}")
+        color_space = str(self._const_input(node, "sourceColorSpace", "auto", where))
+        image = self._texture_image(node, npath, color_space, where)
+        if image is None:
+            self.warn(npath, f"texture not loaded; used the fallback {tuple(float(x) for x in fallback[:3])}")
+        return _TextureSource(shader_path=npath, image=image, st=st_src, scale=scale, bias=bias,
+                              fallback=fallback, wrap_s=wrap[0], wrap_t=wrap[1], channels=channels)
+
+    def _texture_image(self, node: UsdShade.Shader, npath: str, color_space: str, where: str
+                       ) -> np.ndarray | None:
+        inp = node.GetInput("file")
+        value = inp.Get(self.time) if inp else None
+        if not isinstance(value, Sdf.AssetPath) or not value.path:
+            self.warn(npath, "UsdUVTexture has no inputs:file")
+            return None
+        if "<UDIM>" in value.path:
+            self.warn(npath, f"UDIM texture {value.path!r} is not supported")
+            return None
+        resolved = value.resolvedPath
+        if not resolved:
+            for spec in inp.GetAttr().GetPropertyStack(self.time):
+                if spec.HasDefaultValue():
+                    candidate = spec.layer.ComputeAbsolutePath(value.path)
+                    if candidate and Path(candidate).is_file():
+                        resolved = candidate
+                    break
+        if not resolved:
+            self.warn(npath, f"texture file {value.path!r} not found")
+            return None
+        cache_key = (resolved, color_space)
+        if cache_key not in self.images:
+            try:
+                # through the asset resolver, so textures inside .usdz packages load too
+                asset = Ar.GetResolver().OpenAsset(Ar.ResolvedPath(resolved))
+                if asset is None:
+                    raise OSError("the asset resolver cannot open it")
+                image = _load_image(io.BytesIO(asset.GetBuffer()))
+            except Exception as exc:  # Pillow raises many types for unreadable images
+                self.warn(npath, f"cannot load texture {resolved!r} ({type(exc).__name__}: {exc})")
+                self.images[cache_key] = None
+                return None
+            pixels = image.pixels.copy()
+            if color_space == "sRGB" or (color_space == "auto" and image.bits == 8):
+                pixels[:, :, :3] = _srgb_to_linear(pixels[:, :, :3])
+            elif color_space not in ("raw", "auto"):
+                self.warn(npath, f"sourceColorSpace {color_space!r} unknown; read as raw")
+            self.images[cache_key] = pixels
+        return self.images[cache_key]
+
+    # -- lights and cameras --
+
+    def _rigid(self, xf: np.ndarray, path: str, what: str) -> tuple[np.ndarray, np.ndarray] | None:
+        """(rigid [4, 4] transform, per-local-axis scale [3]) of a world transform; None if singular."""
+        a3 = xf[:3, :3]
+        scales = np.linalg.norm(a3, axis=0)
+        out = np.eye(4)
+        out[:3, 3] = xf[:3, 3]
+        if np.allclose(a3.T @ a3, np.eye(3), atol=1e-12, rtol=0) and np.linalg.det(a3) > 0:
+            out[:3, :3] = a3
+            return out, np.ones(3)
+        u, sing, vt = np.linalg.svd(a3)
+        if sing.min() <= 1e-12 * max(sing.max(), 1e-300):
+            return None
+        if sing.max() / sing.min() > 1.0 + 1e-6:
+            self.warn(path, f"world transform has a non-uniform scale or shear (singular values "
+                            f"{', '.join(f'{s:.6g}' for s in sing)}); {what}")
+        rot = u @ vt
+        if np.linalg.det(rot) < 0:
+            rot[:, 0] = -rot[:, 0]  # a mirror: the shapes are symmetric in local x
+        out[:3, :3] = rot
+        return out, scales
+
+    def _read_light(self, prim: Usd.Prim) -> None:
+        path = str(prim.GetPath())
+        kinds = ((UsdLux.RectLight, "rect"), (UsdLux.DiskLight, "disk"), (UsdLux.SphereLight, "sphere"),
+                 (UsdLux.DistantLight, "distant"))
+        kind = next((k for schema, k in kinds if prim.IsA(schema)), None)
+        if kind is None:
+            self.warn(path, f"light type {prim.GetTypeName() or 'with LightAPI'} is not supported "
+                            "(Rect/Disk/Sphere/DistantLight are); skipped")
+            return
+        api = UsdLux.LightAPI(prim)
+        intensity = _f32(api.GetIntensityAttr().Get(self.time))
+        exposure = _f32(api.GetExposureAttr().Get(self.time))
+        color = np.array([_f32(c) for c in api.GetColorAttr().Get(self.time)])
+        normalize = bool(api.GetNormalizeAttr().Get(self.time))
+        if api.GetEnableColorTemperatureAttr().Get(self.time):
+            kelvin = float(api.GetColorTemperatureAttr().Get(self.time))
+            color = color * np.asarray(UsdLux.BlackbodyTemperatureAsRgb(kelvin), np.float64)
+        diffuse = api.GetDiffuseAttr().Get(self.time)
+        if diffuse is not None and abs(float(diffuse) - 1.0) > 1e-9:
+            self.warn(path, f"inputs:diffuse {float(diffuse):g} (a non-physical multiplier) ignored")
+        if prim.HasAPI(UsdLux.ShapingAPI):
+            shaping = UsdLux.ShapingAPI(prim)
+            cone = shaping.GetShapingConeAngleAttr().Get(self.time)
+            focus = shaping.GetShapingFocusAttr().Get(self.time)
+            ies = shaping.GetShapingIesFileAttr().Get(self.time)
+            if (cone is not None and cone < 180) or (focus and focus != 0) or (ies and ies.path):
+                self.warn(path, "light shaping (spot cone, focus, IES) is not supported; emitted unshaped")
+
+        rigid = self._rigid(self.world(prim), path, f"sizes use the {kind} light's local axis scales")
+        if rigid is None:
+            self.warn(path, "world transform is singular (zero scale); light skipped")
+            return
+        transform, scales = rigid
+        width = height = 1.0
+        radius = 0.5
+        angle = 0.53
+        if kind == "rect":
+            rect = UsdLux.RectLight(prim)
+            width = _f32(rect.GetWidthAttr().Get(self.time)) * scales[0]
+            height = _f32(rect.GetHeightAttr().Get(self.time)) * scales[1]
+            tex = rect.GetTextureFileAttr().Get(self.time)
+            if tex and tex.path:
+                self.warn(path, "rect light texture is not supported; emitted uniformly")
+        elif kind == "disk":
+            radius = _f32(UsdLux.DiskLight(prim).GetRadiusAttr().Get(self.time)) * math.sqrt(scales[0] * scales[1])
+        elif kind == "sphere":
+            sphere = UsdLux.SphereLight(prim)
+            radius = _f32(sphere.GetRadiusAttr().Get(self.time)) * float(np.prod(scales)) ** (1.0 / 3.0)
+            if sphere.GetTreatAsPointAttr().Get(self.time):
+                self.warn(path, "treatAsPoint is not supported; read as a sphere of its radius")
+        else:
+            angle = _f32(UsdLux.DistantLight(prim).GetAngleAttr().Get(self.time))
+        name = self._ours_str(prim, "gibench:name") or prim.GetName()
+        room = -1
+        if self.ours:
+            attr = prim.GetAttribute("gibench:room")
+            room = int(attr.Get()) if attr and attr.HasValue() else -1
+        self.scene.lights.append(Light(
+            name=self._unique(name, self.light_names), kind=kind, transform=transform,
+            color=tuple(float(c) for c in color), intensity=intensity, exposure=exposure,
+            normalize=normalize, width=float(width), height=float(height), radius=float(radius),
+            angle=angle, room=room))
+
+    def _read_camera(self, prim: Usd.Prim) -> None:
+        path = str(prim.GetPath())
+        cam = UsdGeom.Camera(prim)
+        if cam.GetProjectionAttr().Get(self.time) != UsdGeom.Tokens.perspective:
+            self.warn(path, "orthographic camera is not supported; skipped")
+            return
+        xf = self.world(prim)
+        pos = xf[:3, 3]
+        forward = _normalize(xf[:3, :3] @ np.array([0.0, 0.0, -1.0]))
+        up = _normalize(xf[:3, :3] @ np.array([0.0, 1.0, 0.0]))
+        focal = float(cam.GetFocalLengthAttr().Get(self.time))
+        vap = float(cam.GetVerticalApertureAttr().Get(self.time))
+        fov = math.degrees(2.0 * math.atan(0.5 * vap / focal)) if focal > 0 else 60.0
+        dist = cam.GetFocusDistanceAttr().Get(self.time)
+        dist = float(dist) * float(np.linalg.norm(xf[:3, 2])) if dist and dist > 0 else 1.0
+        self.scene.cameras.append(Camera(
+            name=self._unique(prim.GetName(), self.camera_names),
+            position=tuple(float(x) for x in pos), target=tuple(float(x) for x in pos + dist * forward),
+            up=tuple(float(x) for x in up), fov_deg=fov))
