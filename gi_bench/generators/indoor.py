@@ -26,6 +26,7 @@ from gi_bench.generators.materials import (
     palette_albedo,
     pattern_colors,
 )
+from gi_bench.generators.placement import furnish_room
 from gi_bench.generators.presets import Preset, get_preset
 from gi_bench.generators.structure import build_shell, facing_room
 from gi_bench.scene import Light, Material, Mesh, Room, Scene
@@ -105,11 +106,12 @@ def _shell_meshes(plan: Floorplan, rooms: list[Room], preset: Preset, rng: np.ra
 
 
 def _furnish(rooms: list[Room], preset: Preset, rng_furniture: np.random.Generator,
-             rng_materials: np.random.Generator, scene: Scene) -> dict[int, list[Light]]:
-    """Place furniture; returns the (unit) lamp bulbs per room for the lighting stage."""
-    from gi_bench.generators.placement import furnish_room  # TEMP until placement lands
-
+             rng_materials: np.random.Generator, scene: Scene
+             ) -> tuple[dict[int, list[Light]], dict[int, list[tuple[float, float, float]]]]:
+    """Place furniture; returns the (unit) lamp bulbs per room for the lighting stage and
+    the (x, y, radius) discs of pendant lamps that ceiling panels must keep clear of."""
     bulbs: dict[int, list[Light]] = {}
+    pendants: dict[int, list[tuple[float, float, float]]] = {}
     for r in rooms:
         pieces = furnish_room(r, scene.openings, rng_furniture, furniture_per_m2=preset.furniture_per_m2,
                               max_pieces=preset.max_furniture_per_room, lamp_prob=preset.lamp_prob,
@@ -128,11 +130,16 @@ def _furnish(rooms: list[Room], preset: Preset, rng_furniture: np.random.Generat
             for j, bulb in enumerate(piece.lights):
                 bulb.name = f"room{r.index}_{piece.kind}{k}_bulb{j}"
                 bulbs.setdefault(r.index, []).append(bulb)
-    return bulbs
+            if piece.kind == "pendant_lamp":
+                x0, y0, _ = np.min([s.aabb()[0] for s in piece.solids], axis=0)
+                x1, y1, _ = np.max([s.aabb()[1] for s in piece.solids], axis=0)
+                pendants.setdefault(r.index, []).append(((x0 + x1) / 2, (y0 + y1) / 2,
+                                                         0.5 * float(np.hypot(x1 - x0, y1 - y0))))
+    return bulbs, pendants
 
 
-def _light(rooms: list[Room], preset: Preset, bulbs: dict[int, list[Light]], rng: np.random.Generator,
-           scene: Scene) -> None:
+def _light(rooms: list[Room], preset: Preset, bulbs: dict[int, list[Light]],
+           pendants: dict[int, list[tuple[float, float, float]]], rng: np.random.Generator, scene: Scene) -> None:
     on = [bool(rng.random() >= preset.lights_off_prob) for _ in rooms]
     if not any(on):  # never a whole scene dark
         on[int(rng.integers(len(rooms)))] = True
@@ -141,12 +148,12 @@ def _light(rooms: list[Room], preset: Preset, bulbs: dict[int, list[Light]], rng
         cct = float(rng.uniform(*preset.cct_range))
         lamp_cct = float(rng.uniform(preset.cct_range[0], min(preset.cct_range[1], 3500.0)))
         room_bulbs = bulbs.get(r.index, [])
-        pendants = [(b.position[0], b.position[1], max(b.radius, 0.2)) for b in room_bulbs
-                    if b.position[2] > r.ceiling_z - 1.2]
-        panels, housing, solids = ceiling_panels(r, rng, preset.lights_per_m2, cct, pendants, preset.detail,
+        panels, housing, solids = ceiling_panels(r, rng, preset.lights_per_m2, cct, pendants.get(r.index, []),
+                                                 preset.detail,
                                                  f"room{r.index}")
         scene.solids.extend(solids)
-        scene.meshes.append(housing.to_mesh(f"room{r.index}_fixtures", "fixture", "light_fixture", r.index))
+        if housing.num_faces:
+            scene.meshes.append(housing.to_mesh(f"room{r.index}_fixtures", "fixture", "light_fixture", r.index))
         bulb_settings = [set_bulb(b, rng, lamp_cct, r.index) for b in room_bulbs]
         if lit:
             scene.lights.extend(panels)
@@ -198,9 +205,9 @@ def generate_scene(preset: str | Preset, seed: int, index: int) -> Scene:
     scene = Scene(rooms=rooms, openings=list(plan.openings))
     rng_materials = scene_rng(p.name, seed, index, "materials")
     _shell_meshes(plan, rooms, p, rng_materials, scene)
-    bulbs = _furnish(rooms, p, scene_rng(p.name, seed, index, "furniture"), rng_materials, scene)
+    bulbs, pendants = _furnish(rooms, p, scene_rng(p.name, seed, index, "furniture"), rng_materials, scene)
     rng_lights = scene_rng(p.name, seed, index, "lights")
-    _light(rooms, p, bulbs, rng_lights, scene)
+    _light(rooms, p, bulbs, pendants, rng_lights, scene)
     _sky(p, rng_lights, scene)
     scene.metadata = {
         "preset": p.name,

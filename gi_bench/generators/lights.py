@@ -66,8 +66,10 @@ def ceiling_panels(room: Room, rng: np.random.Generator, lights_per_m2: float, c
                    name_prefix: str) -> tuple[list[Light], TriSoup, list[Box]]:
     """Rect panels under the ceiling on a regular grid, each in a shallow housing box.
 
-    avoid_xy: (x, y, radius) discs to keep panels away from (pendant lamps).
-    The housing's bottom face sits behind the light and is marked not exposed.
+    avoid_xy: (x, y, radius) discs to keep panels away from (pendant lamps); a blocked grid
+    spot moves to the nearest free spot, or is dropped when there is none (the list may then
+    be empty: the room is lit by its pendants). The housing's bottom face sits behind the
+    light and is marked not exposed.
     """
     count = max(1, int(round(room.area * lights_per_m2)))
     nx = max(1, int(round(math.sqrt(count * (room.x1 - room.x0) / (room.y1 - room.y0)))))
@@ -81,14 +83,31 @@ def ceiling_panels(room: Room, rng: np.random.Generator, lights_per_m2: float, c
     lights: list[Light] = []
     housing = TriSoup()
     solids: list[Box] = []
+    span_x, span_y = room.x1 - room.x0, room.y1 - room.y0
+
+    def free(x: float, y: float, taken: list[tuple[float, float]]) -> bool:
+        if any(math.hypot(x - ax, y - ay) < r + 0.5 * math.hypot(w, h) + 0.1 for ax, ay, r in avoid_xy):
+            return False
+        return all(abs(x - tx) > w + 0.1 or abs(y - ty) > h + 0.1 for tx, ty in taken)
+
+    # fallback spots when a grid spot is blocked (by a pendant lamp): a finer grid, nearest first
+    fine = [(room.x0 + (a + 0.5) * span_x / 6, room.y0 + (b + 0.5) * span_y / 6) for a in range(6) for b in range(6)]
+    taken: list[tuple[float, float]] = []
     for i in range(nx):
         for j in range(ny):
-            if len(lights) >= count:
+            if len(taken) >= count:
                 break
-            x = room.x0 + (i + 0.5) * (room.x1 - room.x0) / nx
-            y = room.y0 + (j + 0.5) * (room.y1 - room.y0) / ny
-            if any(math.hypot(x - ax, y - ay) < r + 0.5 * max(w, h) + 0.1 for ax, ay, r in avoid_xy):
-                continue
+            x = room.x0 + (i + 0.5) * span_x / nx
+            y = room.y0 + (j + 0.5) * span_y / ny
+            if not free(x, y, taken):
+                spots = sorted(fine, key=lambda q, x=x, y=y: math.hypot(q[0] - x, q[1] - y))
+                spot = next((q for q in spots if free(q[0], q[1], taken)
+                             and room.x0 + w / 2 + HOUSING_RIM < q[0] < room.x1 - w / 2 - HOUSING_RIM
+                             and room.y0 + h / 2 + HOUSING_RIM < q[1] < room.y1 - h / 2 - HOUSING_RIM), None)
+                if spot is None:
+                    continue  # no room for this panel; the pendant lamps light the room
+                x, y = spot
+            taken.append((x, y))
             flux = float(rng.uniform(*PANEL_FLUX_W))
             z_bottom = room.ceiling_z - HOUSING_DEPTH
             solids.append(add_box(housing, (x, y, room.ceiling_z - HOUSING_DEPTH / 2),
@@ -99,8 +118,6 @@ def ceiling_panels(room: Room, rng: np.random.Generator, lights_per_m2: float, c
             lights.append(Light(name=f"{name_prefix}_panel_{len(lights)}", kind="rect", transform=tr,
                                 color=color, intensity=lambertian_radiance(flux, w * h), width=w,
                                 height=h, room=room.index))
-    if not lights:  # every grid spot was blocked: fall back to the room centre
-        return ceiling_panels(room, rng, lights_per_m2, cct, [], density, name_prefix)
     return lights, housing, solids
 
 

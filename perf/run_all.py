@@ -1,0 +1,79 @@
+"""Run every issue-2 benchmark in fresh processes and rewrite perf/RESULTS.md's generated part.
+
+Usage: python perf/run_all.py [--quick]
+Each benchmark is its own process so peak-memory figures are per benchmark.
+"""
+
+from __future__ import annotations
+
+import argparse
+import datetime as dt
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+HERE = Path(__file__).resolve().parent
+sys.path.insert(0, str(HERE))
+from _common import machine  # noqa: E402
+
+BEGIN, END = "<!-- generated:issue2:begin -->", "<!-- generated:issue2:end -->"
+
+
+def bench(script: str, *args: str) -> dict:
+    proc = subprocess.run([sys.executable, str(HERE / script), *args], capture_output=True, text=True)
+    sys.stdout.write(proc.stdout)
+    if proc.returncode != 0:
+        sys.stderr.write(proc.stderr)
+        raise SystemExit(f"{script} failed")
+    lines = [ln for ln in proc.stdout.splitlines() if ln.startswith("RESULT ")]
+    return json.loads(lines[-1][len("RESULT "):])
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--quick", action="store_true", help="fewer repeats")
+    args = ap.parse_args()
+    n = "2" if args.quick else "5"
+    tiny = bench("bench_scene.py", "--preset", "tiny", "--scenes", n)
+    mega = bench("bench_scene.py", "--preset", "mega", "--scenes", "1" if args.quick else "3")
+    points = bench("bench_points.py", "--scenes", "1" if args.quick else "3")
+    workers = bench("bench_workers.py", "--preset", "small", "--scenes", "6" if args.quick else "8",
+                    "--repeat", "1" if args.quick else "3")
+    rows = [
+        ("`tiny` scene: generate + write + sample", "≤ 2 s",
+         f"{tiny['median']['total']:.2f} s median of {tiny['scenes']} (max {tiny['max_total_s']:.2f} s; "
+         f"generate {tiny['median']['generate']:.2f}, write {tiny['median']['write']:.2f}, "
+         f"sample {tiny['median']['sample']:.2f})", tiny["median"]["total"] <= 2.0),
+        ("`mega` scene (≥ 1M triangles): generate + write + sample", "≤ 60 s",
+         f"{mega['median']['total']:.1f} s median of {mega['scenes']} (≥ {mega['min_triangles']:,} triangles; "
+         f"generate {mega['median']['generate']:.1f}, write {mega['median']['write']:.1f}, "
+         f"sample {mega['median']['sample']:.1f})",
+         mega["median"]["total"] <= 60.0 and mega["min_triangles"] >= 1_000_000),
+        ("`mega` scene peak memory", "≤ 4 GB", f"{mega['peak_rss_mib'] / 1024:.2f} GiB peak RSS",
+         mega["peak_rss_mib"] <= 4 * 1024),
+        ("`paper` point sets: 20k scene points + 2,097,152 queries", "≤ 10 s",
+         f"{points['median_s']:.2f} s median of {points['scenes']} (max {points['max_s']:.2f} s)",
+         points["median_s"] <= 10.0),
+        ("`--workers 2` throughput vs 1 worker", "≥ 1.7×",
+         f"{workers['speedup']:.2f}× ({workers['median_1_worker_s']:.1f} s vs {workers['median_2_workers_s']:.1f} s, "
+         f"{workers['scenes']} `{workers['preset']}` scenes, median of {workers['repeat']})",
+         workers["speedup"] >= 1.7),
+    ]
+    stamp = dt.datetime.now(dt.timezone.utc).strftime("%Y-%m-%d %H:%M UTC")
+    table = [f"Measured {stamp} on {machine()} (`python perf/run_all.py{' --quick' if args.quick else ''}`).", "",
+             "| benchmark | target | measured | met |", "|---|---|---|---|"]
+    table += [f"| {a} | {b} | {c} | {'yes' if ok else '**no**'} |" for a, b, c, ok in rows]
+    block = "\n".join([BEGIN, *table, END])
+    path = HERE / "RESULTS.md"
+    text = path.read_text() if path.exists() else "# Performance results\n\n## Issue 2: generator\n\n"
+    if BEGIN in text:
+        text = text[: text.index(BEGIN)] + block + text[text.index(END) + len(END):]
+    else:
+        text = text.rstrip() + "\n\n" + block + "\n"
+    path.write_text(text)
+    print(block)
+
+
+if __name__ == "__main__":
+    main()
