@@ -1,0 +1,134 @@
+"""The `gi-bench` command line: parse arguments into a config, call one library function.
+
+Kept light at import time (argparse and gi_bench.errors only) so that ``gi-bench --help``
+starts fast; numpy, pyarrow and pxr are imported inside the subcommands. Every user error
+is one line on stderr, ``gi-bench: error: <problem>; <fix>``, with exit code 2.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from collections.abc import Sequence
+
+from gi_bench import __version__
+from gi_bench.errors import GiBenchError
+
+PROG = "gi-bench"
+EXIT_USAGE = 2
+EXIT_INTERRUPTED = 130
+
+
+class _ArgumentParser(argparse.ArgumentParser):
+    """argparse that reports a bad command line as one line plus a hint (exit 2)."""
+
+    def error(self, message: str):  # noqa: D401 - argparse API
+        self.exit(EXIT_USAGE, f"{PROG}: error: {message}; run '{self.prog} --help' for usage\n")
+
+
+def _count(min_value: int, what: str):
+    def parse(text: str) -> int:
+        try:
+            value = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"expected an integer, got {text!r}") from None
+        if value < min_value:
+            raise argparse.ArgumentTypeError(f"must be at least {min_value}, got {value}")
+        return value
+
+    return parse
+
+
+def _add_generate_args(p: argparse.ArgumentParser, with_preset: bool) -> None:
+    p.add_argument("--out", required=True, metavar="DIR", help="dataset folder to write (created if needed)")
+    if with_preset:
+        p.add_argument("--preset", default="tiny", metavar="P",
+                       help="named preset, e.g. tiny or small (default: tiny)")
+        p.add_argument("--num-scenes", type=_count(1, "--num-scenes"), default=None, metavar="N",
+                       help="number of scenes (default: the preset's)")
+        p.add_argument("--seed", type=_count(0, "--seed"), default=0, metavar="S",
+                       help="dataset seed (default: 0)")
+    p.add_argument("--workers", type=_count(1, "--workers"), default=1, metavar="W",
+                   help="worker processes, each single-threaded (default: 1)")
+    from gi_bench.dataset.executors import EXECUTORS  # stdlib only at import time
+
+    p.add_argument("--executor", default="local", choices=list(EXECUTORS), help="task backend (default: local)")
+    p.add_argument("--overwrite", action="store_true",
+                   help="regenerate every scene, replacing a gi-bench dataset of another preset or "
+                        "seed in DIR (other files are never replaced)")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = _ArgumentParser(
+        prog=PROG,
+        description="A dataset and benchmark suite for generalizable global illumination.",
+    )
+    parser.add_argument("--version", action="version", version=f"{PROG} {__version__}")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_ArgumentParser)
+
+    gen = sub.add_parser(
+        "generate", help="generate a dataset of procedural indoor scenes (resumable)",
+        description="Generate scenes, scene points and query points into DIR. Reruns resume: complete "
+                    "scenes are kept, incomplete ones redone.",
+    )
+    _add_generate_args(gen, with_preset=True)
+    gen.set_defaults(func=cmd_generate)
+
+    demo = sub.add_parser(
+        "demo", help="generate the tiny preset and print a summary table",
+        description="Generate the 'tiny' preset into DIR (resuming when it is already there) and print "
+                    "a table of its scenes.",
+    )
+    _add_generate_args(demo, with_preset=False)
+    demo.set_defaults(func=cmd_demo)
+    return parser
+
+
+def _generate_config(args: argparse.Namespace, **overrides):
+    from gi_bench.dataset.generate import GenerateConfig
+
+    fields = {
+        "out": args.out,
+        "preset": getattr(args, "preset", "tiny"),
+        "num_scenes": getattr(args, "num_scenes", None),
+        "seed": getattr(args, "seed", 0),
+        "workers": args.workers,
+        "overwrite": getattr(args, "overwrite", False),
+        "executor": args.executor,
+    }
+    fields.update(overrides)
+    return GenerateConfig(**fields)
+
+
+def cmd_generate(args: argparse.Namespace) -> int:
+    from gi_bench.dataset.generate import generate_dataset
+
+    generate_dataset(_generate_config(args))
+    return 0
+
+
+def cmd_demo(args: argparse.Namespace) -> int:
+    from gi_bench.dataset.generate import generate_dataset
+
+    report = generate_dataset(_generate_config(args, preset="tiny", num_scenes=None, seed=0))
+    print(report.table())
+    return 0
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    if args.command is None:
+        parser.error("no command given (choose generate or demo)")
+    try:
+        return args.func(args)
+    except GiBenchError as exc:
+        print(f"{PROG}: error: {exc}", file=sys.stderr)
+        return EXIT_USAGE
+    except KeyboardInterrupt:
+        print(f"{PROG}: interrupted; rerun the same command to resume", file=sys.stderr)
+        return EXIT_INTERRUPTED
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,691 @@
+"""`generate_dataset`: write a whole dataset folder (scenes, point sets, manifest), resumably.
+
+What it produces is the "Dataset layout" of DESIGN.md (see `gi_bench.dataset.layout`).
+Scene `i` is a pure function of (preset, seed, i): the bytes of its files do not depend on
+the number of scenes, the worker count or the order in which workers finish, so the
+manifest (which holds only content and sha256s) is byte-identical across such runs.
+Timings, host, dates and worker count go to ``run.json`` only.
+
+Crash safety and resume:
+
+- Each scene is written into ``scenes/.tmp-<scene_id>-<token>/`` by one task and renamed
+  to ``scenes/<scene_id>/`` only when all its files are written and flushed, so a folder
+  with a final name is always complete, whenever the process is killed.
+- A rerun takes the folder's lock, removes scratch (dot-named) folders of earlier runs,
+  keeps every complete scene after a cheap check (meta.json readable, same preset, seed
+  and versions, every file present with its recorded size; no regeneration, no hashing
+  of the big files), redoes the missing or damaged ones, and writes ``manifest.json`` via a
+  temporary file and a rename at the end. Any run that has scenes to write first removes
+  an existing manifest, so a manifest on disk always describes complete content.
+- A folder holding a dataset of another preset, seed, format or gi-bench version, or
+  scenes outside this run's plan, is refused unless ``overwrite`` is set (the CLI's
+  ``--overwrite``); a non-empty folder that holds no gi-bench dataset is always refused.
+
+Overwrite: all checks (arguments, writability, the lock) pass first; only then, when the
+new run starts writing, the old manifest is removed and the old ``scenes/`` folder is
+renamed aside and deleted. A kill in between leaves a folder that the next run (with or
+without ``--overwrite``) recognises and cleans; the old data is not recoverable after the
+new run has started, by design (an overwrite of a large dataset must not need twice the
+disk space). ``run.json`` is kept and gets a new record.
+"""
+
+from __future__ import annotations
+
+import os
+import socket
+import sys
+import time
+from dataclasses import dataclass, field
+from datetime import UTC, datetime
+from pathlib import Path
+from typing import Any, TextIO
+
+from gi_bench import __version__
+from gi_bench.dataset.atomic import (
+    DirectoryLock,
+    atomic_write_text,
+    check_writable_location,
+    commit_dir,
+    discard,
+    make_temp_dir,
+    new_token,
+    sha256_file,
+)
+from gi_bench.dataset.executors import EXECUTORS, make_executor, parent_alive
+from gi_bench.dataset.layout import (
+    LOCK_NAME,
+    MANIFEST_NAME,
+    META_NAME,
+    QUERIES_NAME,
+    RUN_LOG_NAME,
+    SCENE_FILES,
+    SCENE_POINTS_NAME,
+    SCENE_USD_NAME,
+    SCENES_DIR_NAME,
+    DatasetLayout,
+    is_scratch_name,
+    scene_id,
+)
+from gi_bench.dataset.manifest import (
+    FileRecord,
+    Manifest,
+    PointStats,
+    RunLog,
+    RunRecord,
+    SceneMeta,
+    SceneRun,
+    plain,
+)
+from gi_bench.dataset.schema import FORMAT_VERSION
+from gi_bench.errors import GiBenchError, UsageError
+
+# How often (seconds) run.json is rewritten while scenes complete, so that a killed run
+# still leaves most of its timings behind without rewriting the log once per scene.
+RUN_LOG_INTERVAL_S = 2.0
+
+
+@dataclass(frozen=True)
+class GenerateConfig:
+    """Everything `generate_dataset` needs; picklable, so scene tasks take it as is."""
+
+    out: Path
+    preset: str = "tiny"
+    num_scenes: int | None = None  # None: the preset's num_scenes
+    seed: int = 0
+    workers: int = 1
+    overwrite: bool = False
+    executor: str = "local"
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "out", Path(self.out))
+
+    def validate(self) -> list[str]:
+        """Every problem of the arguments, each as "problem; fix". Touches no file."""
+        from gi_bench.generators.presets import UnknownPresetError, get_preset
+
+        problems: list[str] = []
+        preset = None
+        try:
+            preset = get_preset(self.preset)
+        except UnknownPresetError as exc:
+            problems.append(str(exc))
+        if self.num_scenes is not None and (not _is_int(self.num_scenes) or self.num_scenes < 1):
+            problems.append(f"--num-scenes must be at least 1, got {self.num_scenes!r}; pass a positive count")
+        elif preset is not None:
+            try:
+                preset.scene_indices(self.resolved_num_scenes(preset))
+            except ValueError as exc:
+                problems.append(f"{exc}; pass a smaller --num-scenes")
+        if not _is_int(self.seed) or self.seed < 0:
+            problems.append(f"--seed must be an integer >= 0, got {self.seed!r}; pass a non-negative seed")
+        if not _is_int(self.workers) or self.workers < 1:
+            problems.append(f"--workers must be at least 1, got {self.workers!r}; pass a positive count")
+        if self.executor not in EXECUTORS:
+            problems.append(f"unknown executor {self.executor!r}; choose one of: {', '.join(EXECUTORS)}")
+        return problems
+
+    def resolved_num_scenes(self, preset) -> int:
+        return preset.num_scenes if self.num_scenes is None else int(self.num_scenes)
+
+
+def _is_int(value: Any) -> bool:
+    return isinstance(value, int) and not isinstance(value, bool)
+
+
+@dataclass(frozen=True)
+class PlannedScene:
+    split: str
+    index: int
+    scene_id: str
+
+
+def plan_scenes(config: GenerateConfig) -> tuple[Any, list[PlannedScene]]:
+    """(preset, scenes in split order) of a valid config; UsageError listing every problem."""
+    from gi_bench.generators.presets import get_preset
+
+    problems = config.validate()
+    if problems:
+        raise UsageError(" / ".join(problems))
+    preset = get_preset(config.preset)
+    pairs = preset.scene_indices(config.resolved_num_scenes(preset))
+    return preset, [PlannedScene(s, i, scene_id(s, i)) for s, i in pairs]
+
+
+def dataset_identity(preset, seed: int) -> dict:
+    """What must agree between a dataset folder and a run that resumes into it."""
+    return {
+        "format_version": FORMAT_VERSION,
+        "gi_bench_version": __version__,
+        "preset": preset.name,
+        "preset_config": plain(preset.to_dict()),
+        "seed": int(seed),
+    }
+
+
+# --- one scene ---------------------------------------------------------------------------------
+
+
+@dataclass
+class SceneResult:
+    scene_id: str
+    split: str
+    index: int
+    meta: SceneMeta
+    wall_s: float
+
+
+def scene_meta_from(scene, preset, seed: int, split: str, index: int, scene_points, queries,
+                    files: dict[str, FileRecord]) -> SceneMeta:
+    """The content statistics of one generated scene."""
+    import numpy as np
+
+    from gi_bench.scene import LIGHT_KINDS
+
+    lo, hi = scene.bounds()
+    lights = {kind: 0 for kind in LIGHT_KINDS}
+    for light in scene.lights:
+        lights[light.kind] += 1
+    emissive = sum(
+        1 for m in scene.meshes if m.material in scene.materials and scene.materials[m.material].is_emissive
+    )
+    room_lights = [
+        {
+            "room": int(room.index),
+            "kind": str(room.kind),
+            "lights_on": bool(room.lights_on),
+            "lights": sum(1 for lt in scene.lights if lt.room == room.index),
+        }
+        for room in scene.rooms
+    ]
+
+    def stats(ps) -> PointStats:
+        source = np.asarray(ps.source)
+        on_lights = int(np.count_nonzero(source < 0))
+        return PointStats(count=int(len(ps.values)), drawn=int(ps.drawn), rejected=int(ps.rejected),
+                          on_meshes=int(source.size - on_lights), on_lights=on_lights)
+
+    return SceneMeta(
+        scene_id=scene_id(split, index),
+        split=split,
+        index=int(index),
+        preset=preset.name,
+        seed=int(seed),
+        gi_bench_version=__version__,
+        format_version=FORMAT_VERSION,
+        rooms=len(scene.rooms),
+        triangles=int(scene.num_triangles),
+        meshes=len(scene.meshes),
+        lights=lights,
+        emissive_meshes=int(emissive),
+        any_glossy=bool(scene.any_glossy),
+        bounds={"min": [float(v) for v in lo], "max": [float(v) for v in hi]},
+        scene_points=stats(scene_points),
+        queries=stats(queries),
+        room_lights=room_lights,
+        files=files,
+    )
+
+
+def generate_scene_task(config: GenerateConfig, split: str, index: int) -> SceneResult:
+    """Generate scene (split, index) of `config` and commit its folder. One executor task.
+
+    Takes only picklable arguments and depends on nothing but them, so any executor
+    (local processes, Dask) can run it anywhere the dataset folder is visible.
+    """
+    from gi_bench.dataset.io import write_queries, write_scene_points
+    from gi_bench.generators.indoor import generate_scene, scene_rng
+    from gi_bench.generators.presets import get_preset
+    from gi_bench.points import sample_query_points, sample_scene_points
+    from gi_bench.usd import write_usd
+
+    t0 = time.perf_counter()
+    preset = get_preset(config.preset)
+    layout = DatasetLayout(config.out)
+    sid = scene_id(split, index)
+    seed = int(config.seed)
+
+    scene = generate_scene(preset, seed, index)
+    scene_points = sample_scene_points(scene, preset.scene_points, scene_rng(preset.name, seed, index, "scene_points"))
+    queries = sample_query_points(scene, preset.query_points, scene_rng(preset.name, seed, index, "query_points"))
+    provenance = {
+        "gi_bench_version": __version__,
+        "format_version": FORMAT_VERSION,
+        "preset": preset.name,
+        "seed": seed,
+        "scene_index": int(index),
+        "split": split,
+        "scene_id": sid,
+        "preset_config": preset.to_dict(),
+    }
+
+    tmp = make_temp_dir(layout.scenes_dir, sid)
+    try:
+        write_usd(scene, tmp / SCENE_USD_NAME, provenance)
+        write_scene_points(tmp / SCENE_POINTS_NAME, scene_points.values)
+        write_queries(tmp / QUERIES_NAME, queries.values)
+        files = {
+            name: FileRecord(sha256=sha256_file(tmp / name), bytes=(tmp / name).stat().st_size)
+            for name in SCENE_FILES
+            if name != META_NAME
+        }
+        meta = scene_meta_from(scene, preset, seed, split, index, scene_points, queries, files)
+        (tmp / META_NAME).write_text(meta.to_json(), encoding="utf-8")
+        if not parent_alive():
+            raise GiBenchError("the process that started this worker has gone; not committing the scene")
+        commit_dir(tmp, layout.scene_dir(sid))
+    except GiBenchError as exc:
+        discard(tmp)
+        raise type(exc)(f"scene {sid}: {exc}") from None
+    except BaseException:
+        discard(tmp)
+        raise
+    return SceneResult(sid, split, int(index), meta, time.perf_counter() - t0)
+
+
+# --- the existing folder -----------------------------------------------------------------------
+
+
+@dataclass
+class ExistingState:
+    """What a dataset folder already holds, relative to one run's plan."""
+
+    differences: list[str] = field(default_factory=list)  # blockers unless overwrite
+    complete: dict[str, SceneMeta] = field(default_factory=dict)  # planned, complete, same dataset
+    damaged: list[str] = field(default_factory=list)  # planned folders to redo
+    has_dataset: bool = False
+
+
+def _scene_state(layout: DatasetLayout, sid: str, identity: dict) -> tuple[SceneMeta | None, str | None]:
+    """(meta, None) for a complete scene of this dataset, (None, difference) for a scene of
+    another dataset, (None, None) for a damaged folder."""
+    folder = layout.scene_dir(sid)
+    if not folder.is_dir():
+        return None, None
+    try:
+        meta = SceneMeta.load(folder / META_NAME)
+    except UsageError:
+        return None, None
+    mine = {
+        "format_version": meta.format_version,
+        "gi_bench_version": meta.gi_bench_version,
+        "preset": meta.preset,
+        "seed": meta.seed,
+    }
+    diffs = [f"{k} {mine[k]!r} (this run: {identity[k]!r})" for k in mine if mine[k] != identity[k]]
+    if diffs:
+        return None, f"scene {sid} has " + ", ".join(diffs)
+    if meta.validate() or meta.scene_id != sid:
+        return None, None
+    for name, rec in meta.files.items():
+        path = folder / name
+        try:
+            if path.stat().st_size != rec.bytes:
+                return None, None
+        except OSError:
+            return None, None
+    return meta, None
+
+
+def inspect_existing(layout: DatasetLayout, identity: dict, plan: list[PlannedScene]) -> ExistingState:
+    """Read-only survey of `layout.root` against a run's identity and plan."""
+    state = ExistingState()
+    root = layout.root
+    if not root.is_dir():
+        return state
+    entries = [p.name for p in root.iterdir()]
+    markers = {MANIFEST_NAME, RUN_LOG_NAME, SCENES_DIR_NAME}
+    state.has_dataset = any(name in markers for name in entries)
+    others = [n for n in entries if n not in markers and not is_scratch_name(n) and n != LOCK_NAME]
+    if not state.has_dataset:
+        if others:
+            shown = ", ".join(sorted(others)[:3]) + (", ..." if len(others) > 3 else "")
+            raise UsageError(
+                f"--out {str(root)!r} is not empty and holds no gi-bench dataset ({shown}); "
+                "choose a new or empty folder"
+            )
+        return state
+
+    made_with = ""
+    if layout.manifest_path.exists():
+        try:
+            manifest = Manifest.load(layout.manifest_path)
+            made_with = f"; it was made with --num-scenes {manifest.num_scenes}"
+            theirs = {
+                "format_version": manifest.format_version,
+                "gi_bench_version": manifest.gi_bench_version,
+                "preset": manifest.preset,
+                "preset_config": plain(manifest.preset_config),
+                "seed": manifest.seed,
+            }
+            for key, value in theirs.items():
+                if value != identity[key]:
+                    if key == "preset_config":
+                        state.differences.append(f"a different definition of preset {identity['preset']!r}")
+                    else:
+                        state.differences.append(f"{key} {value!r} (this run: {identity[key]!r})")
+        except UsageError:
+            state.differences.append("an unreadable manifest.json")
+
+    planned = {p.scene_id for p in plan}
+    outside: list[str] = []
+    scene_diffs: list[str] = []
+    for name in layout.complete_scene_names():
+        if name not in planned:
+            outside.append(name)
+            continue
+        meta, diff = _scene_state(layout, name, identity)
+        if diff is not None:
+            scene_diffs.append(diff)
+        elif meta is not None:
+            state.complete[name] = meta
+        else:
+            state.damaged.append(name)
+    if outside:
+        shown = ", ".join(outside[:2]) + (", ..." if len(outside) > 2 else "")
+        state.differences.append(f"{len(outside)} scene(s) this run would not produce ({shown}{made_with})")
+    if scene_diffs and not state.differences:
+        state.differences.append(scene_diffs[0] + (f" and {len(scene_diffs) - 1} more" if len(scene_diffs) > 1
+                                                   else ""))
+    return state
+
+
+# --- progress ----------------------------------------------------------------------------------
+
+
+class Progress:
+    """Receives progress events; the default does nothing."""
+
+    def start(self, total: int, skipped: list[str]) -> None: ...
+
+    def scene_done(self, sid: str, status: str, wall_s: float, done: int, total: int) -> None: ...
+
+    def finish(self, report: GenerateReport) -> None: ...
+
+    def close(self) -> None: ...
+
+
+class LogProgress(Progress):
+    """Plain lines: one per scene, then a summary (for logs and pipes)."""
+
+    def __init__(self, stream: TextIO | None = None) -> None:
+        self.stream = stream
+
+    def _line(self, text: str) -> None:
+        stream = self.stream or sys.stderr
+        print(f"gi-bench: {text}", file=stream, flush=True)
+
+    def start(self, total, skipped):
+        for k, sid in enumerate(skipped, 1):
+            self._line(f"[{k}/{total}] {sid} already complete, skipped")
+
+    def scene_done(self, sid, status, wall_s, done, total):
+        self._line(f"[{done}/{total}] {sid} {status} in {wall_s:.2f} s")
+
+    def finish(self, report):
+        self._line(report.summary_line())
+
+
+class TqdmProgress(Progress):
+    """A tqdm bar on stderr (for terminals), then the summary line."""
+
+    def __init__(self) -> None:
+        self.bar = None
+
+    def start(self, total, skipped):
+        from tqdm import tqdm
+
+        self.bar = tqdm(total=total, initial=len(skipped), unit="scene", file=sys.stderr,
+                        desc="gi-bench generate", dynamic_ncols=True)
+
+    def scene_done(self, sid, status, wall_s, done, total):
+        if self.bar is not None:
+            self.bar.set_postfix_str(sid, refresh=False)
+            self.bar.update(1)
+
+    def finish(self, report):
+        self.close()
+        print(f"gi-bench: {report.summary_line()}", file=sys.stderr, flush=True)
+
+    def close(self):
+        if self.bar is not None:
+            self.bar.close()
+            self.bar = None
+
+
+def auto_progress() -> Progress:
+    """A tqdm bar when stderr is a terminal, plain log lines otherwise."""
+    try:
+        tty = sys.stderr.isatty()
+    except (AttributeError, ValueError):
+        tty = False
+    return TqdmProgress() if tty else LogProgress()
+
+
+# --- report ------------------------------------------------------------------------------------
+
+
+@dataclass
+class SceneRow:
+    scene_id: str
+    split: str
+    rooms: int
+    triangles: int
+    lights: int
+    scene_points: int
+    queries: int
+    time_s: float | None  # from run.json: the wall time of the run that generated it
+
+
+@dataclass
+class GenerateReport:
+    out: Path
+    preset: str
+    seed: int
+    rows: list[SceneRow]
+    generated: int
+    skipped: int
+    wall_s: float
+
+    def summary_line(self) -> str:
+        return (f"{len(self.rows)} scenes of preset {self.preset!r} (seed {self.seed}) in {str(self.out)!r}: "
+                f"{self.generated} generated, {self.skipped} already complete, {self.wall_s:.1f} s")
+
+    def table(self) -> str:
+        """A text table: scene, split, rooms, triangles, lights, scene points, queries, time (s)."""
+        header = ["scene", "split", "rooms", "triangles", "lights", "scene points", "queries", "time (s)"]
+
+        def fmt_time(t: float | None) -> str:
+            return "-" if t is None else f"{t:.2f}"
+
+        body = [
+            [r.scene_id, r.split, str(r.rooms), str(r.triangles), str(r.lights), str(r.scene_points),
+             str(r.queries), fmt_time(r.time_s)]
+            for r in self.rows
+        ]
+        times = [r.time_s for r in self.rows if r.time_s is not None]
+        total = [
+            "total", "", *(str(sum(getattr(r, k) for r in self.rows))
+                           for k in ("rooms", "triangles", "lights", "scene_points", "queries")),
+            fmt_time(sum(times) if times else None),
+        ]
+        grid = [header, *body, total]
+        widths = [max(len(row[c]) for row in grid) for c in range(len(header))]
+
+        def line(row: list[str]) -> str:
+            cells = [row[c].ljust(widths[c]) if c < 2 else row[c].rjust(widths[c]) for c in range(len(row))]
+            return "  ".join(cells).rstrip()
+
+        rule = "  ".join("-" * w for w in widths)
+        return "\n".join([line(header), rule, *(line(r) for r in body), rule, line(total)])
+
+
+# --- the dataset -------------------------------------------------------------------------------
+
+
+def _utc_now() -> str:
+    return datetime.now(UTC).strftime("%Y-%m-%dT%H:%M:%S.%fZ")
+
+
+def _build_manifest(layout: DatasetLayout, preset, seed: int, plan: list[PlannedScene],
+                    metas: dict[str, SceneMeta]) -> Manifest:
+    splits: dict[str, list[str]] = {}
+    files: dict[str, str] = {}
+    for p in plan:
+        splits.setdefault(p.split, []).append(p.scene_id)
+        meta = metas[p.scene_id]
+        for name, rec in meta.files.items():
+            files[DatasetLayout.relative_scene_file(p.scene_id, name)] = rec.sha256
+        files[DatasetLayout.relative_scene_file(p.scene_id, META_NAME)] = sha256_file(
+            layout.scene_file(p.scene_id, META_NAME)
+        )
+    return Manifest(
+        format_version=FORMAT_VERSION,
+        gi_bench_version=__version__,
+        preset=preset.name,
+        preset_config=plain(preset.to_dict()),
+        seed=int(seed),
+        num_scenes=len(plan),
+        splits=splits,
+        files=dict(sorted(files.items())),
+    )
+
+
+def _refuse_differences(root: Path, differences: list[str]) -> None:
+    raise UsageError(
+        f"--out {str(root)!r} holds a different dataset: {'; '.join(differences)}; "
+        "pass --overwrite to replace it, or choose another --out"
+    )
+
+
+class _RunLogWriter:
+    def __init__(self, layout: DatasetLayout, record: RunRecord) -> None:
+        self.path = layout.run_log_path
+        try:
+            self.log = RunLog.load(self.path)
+        except UsageError:
+            # run.json holds no content; a damaged one is set aside, not fatal.
+            os.replace(self.path, self.path.with_name(f"{RUN_LOG_NAME}.damaged-{new_token()}"))
+            self.log = RunLog()
+        # We hold the folder's lock, so a run still marked running was killed.
+        for old in self.log.runs:
+            if old.status == "running":
+                old.status = "aborted"
+        self.log.runs.append(record)
+        self.last = 0.0
+
+    def write(self, force: bool = True) -> None:
+        now = time.monotonic()
+        if force or now - self.last >= RUN_LOG_INTERVAL_S:
+            atomic_write_text(self.path, self.log.to_json())
+            self.last = now
+
+
+def generate_dataset(config: GenerateConfig, progress: Progress | None = None) -> GenerateReport:
+    """Generate (or resume, or with `overwrite` regenerate) the dataset `config` describes.
+
+    Checks everything before it creates anything: the arguments, that `config.out` can be
+    written, and that it holds no other dataset. Raises `UsageError` for any of those.
+    """
+    preset, plan = plan_scenes(config)
+    layout = DatasetLayout(config.out)
+    problem = check_writable_location(layout.root)
+    if problem:
+        raise UsageError(problem)
+    identity = dataset_identity(preset, config.seed)
+    state = inspect_existing(layout, identity, plan)
+    if state.differences and not config.overwrite:
+        _refuse_differences(layout.root, state.differences)
+    executor = make_executor(config.executor, config.workers)
+    progress = progress if progress is not None else auto_progress()
+
+    t0 = time.perf_counter()
+    layout.root.mkdir(parents=True, exist_ok=True)
+    with DirectoryLock(layout.lock_path):
+        # Again under the lock: another process may have written meanwhile.
+        state = inspect_existing(layout, identity, plan)
+        if state.differences and not config.overwrite:
+            _refuse_differences(layout.root, state.differences)
+        record = RunRecord(
+            run_id=new_token(), started_utc=_utc_now(), finished_utc=None, status="running",
+            host=socket.gethostname(), pid=os.getpid(), executor=config.executor, workers=int(config.workers),
+            preset=preset.name, seed=int(config.seed), num_scenes=len(plan), overwrite=bool(config.overwrite),
+            gi_bench_version=__version__,
+        )
+        run_log = _RunLogWriter(layout, record)
+        try:
+            if config.overwrite:
+                layout.manifest_path.unlink(missing_ok=True)
+                discard(layout.scenes_dir)
+                state = ExistingState()
+            for scratch in layout.scratch_entries():
+                discard(scratch)
+            for sid in state.damaged:
+                discard(layout.scene_dir(sid))
+            todo = [p for p in plan if p.scene_id not in state.complete]
+            if todo:
+                layout.manifest_path.unlink(missing_ok=True)
+            layout.scenes_dir.mkdir(exist_ok=True)
+            run_log.write()
+
+            skipped = [p.scene_id for p in plan if p.scene_id in state.complete]
+            for sid in skipped:
+                record.scenes[sid] = SceneRun("skipped", 0.0)
+            metas = dict(state.complete)
+            progress.start(len(plan), skipped)
+            done = len(skipped)
+            with executor:
+                tasks = [(config, p.split, p.index) for p in todo]
+                for _, result in executor.map_unordered(generate_scene_task, tasks):
+                    metas[result.scene_id] = result.meta
+                    record.scenes[result.scene_id] = SceneRun("generated", round(result.wall_s, 4))
+                    done += 1
+                    progress.scene_done(result.scene_id, "generated", result.wall_s, done, len(plan))
+                    run_log.write(force=False)
+
+            manifest = _build_manifest(layout, preset, config.seed, plan, metas)
+            atomic_write_text(layout.manifest_path, manifest.to_json())
+            wall = time.perf_counter() - t0
+            record.status, record.finished_utc, record.wall_s = "completed", _utc_now(), round(wall, 4)
+            run_log.write()
+        except KeyboardInterrupt:
+            record.status, record.finished_utc = "interrupted", _utc_now()
+            run_log.write()
+            progress.close()
+            raise
+        except BaseException:
+            record.status, record.finished_utc = "failed", _utc_now()
+            run_log.write()
+            progress.close()
+            raise
+
+    times = run_log.log.scene_times()
+    rows = [
+        SceneRow(
+            scene_id=p.scene_id, split=p.split, rooms=metas[p.scene_id].rooms,
+            triangles=metas[p.scene_id].triangles, lights=metas[p.scene_id].num_lights,
+            scene_points=metas[p.scene_id].scene_points.count, queries=metas[p.scene_id].queries.count,
+            time_s=times.get(p.scene_id),
+        )
+        for p in plan
+    ]
+    report = GenerateReport(
+        out=layout.root, preset=preset.name, seed=int(config.seed), rows=rows,
+        generated=len(todo), skipped=len(skipped), wall_s=time.perf_counter() - t0,
+    )
+    progress.finish(report)
+    return report
+
+
+__all__ = [
+    "GenerateConfig",
+    "GenerateReport",
+    "LogProgress",
+    "Progress",
+    "SceneResult",
+    "SceneRow",
+    "TqdmProgress",
+    "auto_progress",
+    "generate_dataset",
+    "generate_scene_task",
+    "inspect_existing",
+]

@@ -1,0 +1,391 @@
+"""Typed, versioned JSON records of a dataset folder.
+
+- `Manifest` (``DIR/manifest.json``): what the dataset is (format and gi-bench versions,
+  preset name and full config, seed, splits) and the sha256 of every content file. It holds
+  nothing about how or when it was made, so two runs of the same (preset, seed, scenes)
+  produce byte-identical manifests.
+- `SceneMeta` (``DIR/scenes/<scene_id>/meta.json``): content statistics of one scene and
+  the sha256 and size of its other files (what lets a rerun recognise a complete scene
+  without hashing it again).
+- `RunLog` (``DIR/run.json``): one `RunRecord` per run of `generate`: dates, host, worker
+  count, per-scene wall times. Not content; never hashed.
+
+Every record has `to_json()` (sorted keys, so the bytes are reproducible), `from_json()`
+(raises `UsageError` when the text is not such a record at all) and `validate()`, which
+returns every problem found, not just the first.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import re
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from gi_bench.dataset.layout import (
+    META_NAME,
+    SCENE_FILES,
+    SCENES_DIR_NAME,
+    DatasetLayout,
+    is_scratch_name,
+    parse_scene_id,
+    scene_id,
+)
+from gi_bench.dataset.schema import FORMAT_VERSION
+from gi_bench.errors import UsageError
+
+MANIFEST_KIND = "gi-bench-dataset"
+RUN_LOG_KIND = "gi-bench-run-log"
+RUN_LOG_VERSION = "1"
+SPLIT_NAMES: tuple[str, ...] = ("train", "val", "test")
+_HEX64 = re.compile(r"^[0-9a-f]{64}$")
+
+
+def canonical_json(obj: Any) -> str:
+    """JSON with sorted keys, two-space indent and a final newline; NaN/inf are refused."""
+    return json.dumps(obj, sort_keys=True, indent=2, allow_nan=False) + "\n"
+
+
+def plain(obj: Any) -> Any:
+    """`obj` as JSON would give it back (tuples become lists), for comparisons."""
+    return json.loads(json.dumps(obj))
+
+
+def _load_object(text: str, what: str, source: str) -> dict:
+    try:
+        data = json.loads(text)
+    except json.JSONDecodeError as exc:
+        raise UsageError(f"{source} is not valid JSON ({exc}); regenerate the {what}") from None
+    if not isinstance(data, dict):
+        raise UsageError(f"{source} is not a {what} (not a JSON object); regenerate it")
+    return data
+
+
+def _take(cls, data: dict, what: str, source: str, defaults: dict | None = None):
+    names = [f.name for f in dataclasses.fields(cls)]
+    defaults = defaults or {}
+    missing = [n for n in names if n not in data and n not in defaults]
+    if missing:
+        raise UsageError(f"{source} is not a {what}: missing {', '.join(missing)}; regenerate it")
+    return cls(**{n: data.get(n, defaults.get(n)) for n in names})
+
+
+@dataclass
+class Manifest:
+    """The content description of a dataset folder."""
+
+    format_version: str
+    gi_bench_version: str
+    preset: str
+    preset_config: dict
+    seed: int
+    num_scenes: int
+    splits: dict[str, list[str]]
+    files: dict[str, str]  # POSIX path relative to the dataset root -> sha256 hex
+    kind: str = MANIFEST_KIND
+
+    def to_json(self) -> str:
+        return canonical_json(plain(dataclasses.asdict(self)))
+
+    @classmethod
+    def from_json(cls, text: str, source: str = "manifest.json") -> Manifest:
+        data = _load_object(text, "gi-bench manifest", source)
+        return _take(cls, data, "gi-bench manifest", source, defaults={"kind": None})
+
+    @classmethod
+    def load(cls, path: str | Path) -> Manifest:
+        path = Path(path)
+        try:
+            text = path.read_text(encoding="utf-8")
+        except (OSError, UnicodeDecodeError) as exc:
+            raise UsageError(f"cannot read {str(path)!r} ({exc}); check the dataset path") from None
+        return cls.from_json(text, source=str(path))
+
+    def scene_ids(self) -> list[str]:
+        return [sid for split in SPLIT_NAMES for sid in self.splits.get(split, [])]
+
+    def validate(self, root: str | Path | None = None) -> list[str]:
+        """Every problem of this manifest; with `root`, also of the files on disk.
+
+        With `root` every listed file must exist and match its sha256, and every content
+        file under scenes/ must be listed (scratch dot-names are ignored).
+        """
+        problems: list[str] = []
+        if self.kind != MANIFEST_KIND:
+            problems.append(f"kind is {self.kind!r}, expected {MANIFEST_KIND!r}")
+        if self.format_version != FORMAT_VERSION:
+            problems.append(
+                f"format version {self.format_version!r} is not the one this gi-bench writes ({FORMAT_VERSION!r})"
+            )
+        if not isinstance(self.gi_bench_version, str) or not self.gi_bench_version:
+            problems.append("gi_bench_version must be a non-empty string")
+        if not isinstance(self.preset, str) or not self.preset:
+            problems.append("preset must be a non-empty string")
+        if not isinstance(self.preset_config, dict):
+            problems.append("preset_config must be an object")
+        elif self.preset_config.get("name") != self.preset:
+            problems.append(f"preset_config names preset {self.preset_config.get('name')!r}, not {self.preset!r}")
+        if not isinstance(self.seed, int) or isinstance(self.seed, bool) or self.seed < 0:
+            problems.append(f"seed must be an integer >= 0, got {self.seed!r}")
+
+        listed: list[str] = []
+        if not isinstance(self.splits, dict):
+            problems.append("splits must be an object {split: [scene_id, ...]}")
+        else:
+            for split, ids in sorted(self.splits.items()):
+                if split not in SPLIT_NAMES:
+                    problems.append(f"unknown split {split!r}; expected one of {', '.join(SPLIT_NAMES)}")
+                if not isinstance(ids, list):
+                    problems.append(f"split {split!r} must list scene ids")
+                    continue
+                for sid in ids:
+                    parsed = parse_scene_id(sid) if isinstance(sid, str) else None
+                    if parsed is None:
+                        problems.append(f"split {split!r} lists {sid!r}, which is not a scene id")
+                    elif parsed[0] != split:
+                        problems.append(f"scene {sid!r} is listed under split {split!r}")
+                    listed.append(sid)
+            dupes = sorted({s for s in listed if listed.count(s) > 1})
+            if dupes:
+                problems.append(f"scene ids listed more than once: {', '.join(dupes)}")
+        if isinstance(self.num_scenes, int) and not isinstance(self.num_scenes, bool):
+            if self.num_scenes != len(listed):
+                problems.append(f"num_scenes is {self.num_scenes} but splits list {len(listed)} scenes")
+        else:
+            problems.append(f"num_scenes must be an integer, got {self.num_scenes!r}")
+
+        if not isinstance(self.files, dict):
+            problems.append("files must be an object {relative path: sha256}")
+            return problems
+        for rel, digest in sorted(self.files.items()):
+            parts = rel.split("/") if isinstance(rel, str) else []
+            if not parts or rel.startswith("/") or ".." in parts or "\\" in rel:
+                problems.append(f"file path {rel!r} is not a relative POSIX path inside the dataset")
+            if not isinstance(digest, str) or not _HEX64.match(digest):
+                problems.append(f"sha256 of {rel!r} is not 64 lowercase hex digits: {digest!r}")
+        expected = {DatasetLayout.relative_scene_file(sid, name) for sid in listed for name in SCENE_FILES}
+        for rel in sorted(expected - set(self.files)):
+            problems.append(f"no sha256 for {rel}")
+        for rel in sorted(set(self.files) - expected):
+            problems.append(f"{rel} is not a file of a listed scene")
+
+        if root is not None:
+            problems.extend(self._check_files(Path(root)))
+        return problems
+
+    def _check_files(self, root: Path) -> list[str]:
+        from gi_bench.dataset.atomic import sha256_file
+
+        problems: list[str] = []
+        for rel, digest in sorted(self.files.items()):
+            path = root / rel
+            if not path.is_file():
+                problems.append(f"{rel} is missing")
+                continue
+            actual = sha256_file(path)
+            if actual != digest:
+                problems.append(f"{rel} has sha256 {actual}, manifest says {digest} (file changed)")
+        scenes = root / SCENES_DIR_NAME
+        if scenes.is_dir():
+            for scene_dir in sorted(scenes.iterdir()):
+                if is_scratch_name(scene_dir.name):
+                    continue
+                if not scene_dir.is_dir():
+                    problems.append(f"{SCENES_DIR_NAME}/{scene_dir.name} is not a scene folder")
+                    continue
+                for p in sorted(scene_dir.rglob("*")):
+                    rel = p.relative_to(root).as_posix()
+                    if p.is_file() and rel not in self.files:
+                        problems.append(f"{rel} is on disk but not in the manifest")
+        return problems
+
+
+@dataclass
+class FileRecord:
+    sha256: str
+    bytes: int
+
+
+@dataclass
+class PointStats:
+    """How a point set was drawn: `count` kept of `drawn` candidates, `rejected` dropped;
+    `on_meshes` / `on_lights`: how many of the kept points lie on meshes / light surfaces."""
+
+    count: int
+    drawn: int
+    rejected: int
+    on_meshes: int
+    on_lights: int
+
+
+@dataclass
+class SceneMeta:
+    """Content statistics of one scene folder (no timings, hosts or dates)."""
+
+    scene_id: str
+    split: str
+    index: int
+    preset: str
+    seed: int
+    gi_bench_version: str
+    format_version: str
+    rooms: int
+    triangles: int
+    meshes: int
+    lights: dict[str, int]  # by kind
+    emissive_meshes: int
+    any_glossy: bool
+    bounds: dict[str, list[float]]  # {"min": [x, y, z], "max": [x, y, z]}
+    scene_points: PointStats
+    queries: PointStats
+    room_lights: list[dict]  # [{"room", "kind", "lights_on", "lights"}]
+    files: dict[str, FileRecord]  # every scene file but meta.json itself
+
+    def to_json(self) -> str:
+        return canonical_json(plain(dataclasses.asdict(self)))
+
+    @classmethod
+    def from_json(cls, text: str, source: str = META_NAME) -> SceneMeta:
+        data = _load_object(text, "gi-bench scene meta", source)
+        meta = _take(cls, data, "gi-bench scene meta", source)
+        try:
+            meta.scene_points = PointStats(**meta.scene_points)
+            meta.queries = PointStats(**meta.queries)
+            meta.files = {k: FileRecord(**v) for k, v in meta.files.items()}
+        except (TypeError, AttributeError) as exc:
+            raise UsageError(f"{source} has malformed point or file records ({exc}); regenerate the scene") from None
+        return meta
+
+    @classmethod
+    def load(cls, path: str | Path) -> SceneMeta:
+        path = Path(path)
+        try:
+            text = path.read_text(encoding="utf-8")
+        except (OSError, UnicodeDecodeError) as exc:
+            raise UsageError(f"cannot read {str(path)!r} ({exc}); regenerate the scene") from None
+        return cls.from_json(text, source=str(path))
+
+    @property
+    def num_lights(self) -> int:
+        return int(sum(self.lights.values()))
+
+    def validate(self) -> list[str]:
+        problems: list[str] = []
+        if self.format_version != FORMAT_VERSION:
+            problems.append(f"format version {self.format_version!r} is not {FORMAT_VERSION!r}")
+        if self.split not in SPLIT_NAMES:
+            problems.append(f"unknown split {self.split!r}")
+        if not isinstance(self.index, int) or self.index < 0:
+            problems.append(f"index must be an integer >= 0, got {self.index!r}")
+        elif self.split in SPLIT_NAMES and scene_id(self.split, self.index) != self.scene_id:
+            problems.append(f"scene_id {self.scene_id!r} does not match split {self.split!r} index {self.index}")
+        for name in ("rooms", "triangles", "meshes", "emissive_meshes"):
+            value = getattr(self, name)
+            if not isinstance(value, int) or value < 0:
+                problems.append(f"{name} must be an integer >= 0, got {value!r}")
+        for label, stats in (("scene_points", self.scene_points), ("queries", self.queries)):
+            if (stats.count < 0 or stats.drawn < stats.count or stats.rejected < 0
+                    or stats.on_meshes + stats.on_lights != stats.count):
+                problems.append(f"{label} counts are inconsistent: {stats}")
+        expected = set(SCENE_FILES) - {META_NAME}
+        if set(self.files) != expected:
+            problems.append(f"files must describe exactly {', '.join(sorted(expected))}")
+        for name, rec in self.files.items():
+            if not _HEX64.match(str(rec.sha256)):
+                problems.append(f"sha256 of {name} is not 64 lowercase hex digits")
+            if not isinstance(rec.bytes, int) or rec.bytes < 0:
+                problems.append(f"size of {name} must be an integer >= 0")
+        return problems
+
+
+@dataclass
+class SceneRun:
+    """What one run did with one scene."""
+
+    status: str  # "generated" | "skipped"
+    wall_s: float
+
+
+@dataclass
+class RunRecord:
+    """One invocation of generate: everything that is not content."""
+
+    run_id: str
+    started_utc: str
+    finished_utc: str | None
+    status: str  # "running" | "completed" | "failed" | "interrupted" (Ctrl-C) | "aborted" (killed)
+    host: str
+    pid: int
+    executor: str
+    workers: int
+    preset: str
+    seed: int
+    num_scenes: int
+    overwrite: bool
+    gi_bench_version: str
+    wall_s: float | None = None
+    scenes: dict[str, SceneRun] = field(default_factory=dict)
+
+
+@dataclass
+class RunLog:
+    """The run records of a dataset folder, oldest first."""
+
+    runs: list[RunRecord] = field(default_factory=list)
+    kind: str = RUN_LOG_KIND
+    version: str = RUN_LOG_VERSION
+
+    def to_json(self) -> str:
+        return canonical_json(plain(dataclasses.asdict(self)))
+
+    @classmethod
+    def from_json(cls, text: str, source: str = "run.json") -> RunLog:
+        data = _load_object(text, "gi-bench run log", source)
+        log = _take(cls, data, "gi-bench run log", source, defaults={"kind": None, "version": None})
+        try:
+            runs = []
+            for raw in log.runs:
+                rec = _take(RunRecord, raw, "run record", source, defaults={"wall_s": None, "scenes": {}})
+                rec.scenes = {k: SceneRun(**v) for k, v in rec.scenes.items()}
+                runs.append(rec)
+        except (TypeError, AttributeError) as exc:
+            raise UsageError(f"{source} has malformed run records ({exc}); delete it (it holds no content)") from None
+        log.runs = runs
+        return log
+
+    @classmethod
+    def load(cls, path: str | Path) -> RunLog:
+        """The run log at `path`; an empty one when the file is missing."""
+        path = Path(path)
+        if not path.exists():
+            return cls()
+        try:
+            text = path.read_text(encoding="utf-8")
+        except (OSError, UnicodeDecodeError) as exc:
+            raise UsageError(f"cannot read {str(path)!r} ({exc}); delete it (it holds no content)") from None
+        return cls.from_json(text, source=str(path))
+
+    def validate(self) -> list[str]:
+        problems: list[str] = []
+        if self.kind != RUN_LOG_KIND:
+            problems.append(f"kind is {self.kind!r}, expected {RUN_LOG_KIND!r}")
+        if self.version != RUN_LOG_VERSION:
+            problems.append(f"run log version {self.version!r} is not {RUN_LOG_VERSION!r}")
+        for k, rec in enumerate(self.runs):
+            if rec.status not in ("running", "completed", "failed", "interrupted", "aborted"):
+                problems.append(f"run {k}: unknown status {rec.status!r}")
+            for sid, sr in rec.scenes.items():
+                if sr.status not in ("generated", "skipped"):
+                    problems.append(f"run {k}: scene {sid}: unknown status {sr.status!r}")
+        return problems
+
+    def scene_times(self) -> dict[str, float]:
+        """Wall seconds of the latest run that generated each scene."""
+        out: dict[str, float] = {}
+        for rec in self.runs:
+            for sid, sr in rec.scenes.items():
+                if sr.status == "generated":
+                    out[sid] = float(sr.wall_s)
+        return out

@@ -1,0 +1,41 @@
+"""The local executor: every item runs once, in single-threaded spawned workers."""
+
+import os
+
+import pytest
+
+from gi_bench.dataset.executors import THREAD_ENV_VARS, LocalExecutor, make_executor
+from gi_bench.errors import UsageError
+
+
+def _probe(k):
+    return k * k, os.getpid(), {name: os.environ.get(name) for name in THREAD_ENV_VARS}
+
+
+def _boom(k):
+    if k == 2:
+        raise RuntimeError("boom")
+    return k
+
+
+def test_local_executor_runs_every_item_in_single_threaded_workers():
+    with LocalExecutor(workers=2) as ex:
+        out = list(ex.map_unordered(_probe, [(k,) for k in range(6)]))
+    assert sorted(item[0] for item, _ in out) == list(range(6))
+    assert all(result[0] == item[0] ** 2 for item, result in out)
+    assert all(result[1] != os.getpid() for _, result in out)
+    assert all(set(result[2].values()) == {"1"} for _, result in out)
+
+
+def test_errors_propagate():
+    with pytest.raises(RuntimeError, match="boom"):
+        with LocalExecutor(workers=1) as ex:
+            list(ex.map_unordered(_boom, [(k,) for k in range(4)]))
+
+
+def test_registry():
+    assert isinstance(make_executor("local", 1), LocalExecutor)
+    with pytest.raises(UsageError, match="did you mean 'local'"):
+        make_executor("locl", 1)
+    with pytest.raises(ValueError):
+        LocalExecutor(0)

@@ -1,0 +1,131 @@
+"""The `gi-bench` command line as a user meets it: help, version, bad input, demo."""
+
+from __future__ import annotations
+
+import os
+import re
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+SCRIPT = Path(sys.executable).with_name("gi-bench")
+GI = [str(SCRIPT)] if SCRIPT.exists() else [sys.executable, "-m", "gi_bench.cli"]
+
+
+def gi(*args, timeout=120, cwd=None) -> subprocess.CompletedProcess:
+    return subprocess.run([*GI, *map(str, args)], capture_output=True, text=True, timeout=timeout, cwd=cwd)
+
+
+@pytest.mark.parametrize("argv", [["--help"], ["generate", "--help"], ["demo", "--help"]])
+def test_help_imports_no_heavy_modules(argv):
+    code = (
+        "import sys\n"
+        "from gi_bench.cli import main\n"
+        "try:\n"
+        f"    main({argv!r})\n"
+        "except SystemExit as e:\n"
+        "    assert e.code == 0, e.code\n"
+        "heavy = [m for m in ('pxr', 'pyarrow', 'numpy', 'tqdm') if m in sys.modules]\n"
+        "assert not heavy, heavy\n"
+    )
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
+    assert r.returncode == 0, r.stderr
+    assert "usage: gi-bench" in r.stdout
+
+
+def test_version():
+    from gi_bench import __version__
+
+    r = gi("--version")
+    assert r.returncode == 0 and r.stdout.strip() == f"gi-bench {__version__}"
+
+
+@pytest.fixture
+def a_file(tmp_path) -> Path:
+    path = tmp_path / "somefile"
+    path.write_text("x")
+    return path
+
+
+BAD = {
+    "no command": ([], "no command"),
+    "unknown command": (["frobnicate"], "invalid choice: 'frobnicate'"),
+    "unknown flag": (["generate", "--out", "{out}", "--bogus"], "unrecognized arguments: --bogus"),
+    "missing out": (["generate"], "--out"),
+    "unknown preset": (["generate", "--out", "{out}", "--preset", "tinyy"], "did you mean 'tiny'?"),
+    "zero scenes": (["generate", "--out", "{out}", "--num-scenes", "0"], "at least 1"),
+    "negative scenes": (["generate", "--out", "{out}", "--num-scenes", "-3"], "at least 1"),
+    "not a number": (["generate", "--out", "{out}", "--num-scenes", "many"], "expected an integer"),
+    "too many scenes": (["generate", "--out", "{out}", "--num-scenes", "100000000"], "at most"),
+    "negative seed": (["generate", "--out", "{out}", "--seed", "-1"], "--seed"),
+    "zero workers": (["generate", "--out", "{out}", "--workers", "0"], "--workers"),
+    "demo zero workers": (["demo", "--out", "{out}", "--workers", "0"], "--workers"),
+    "unknown executor": (["generate", "--out", "{out}", "--executor", "dask"], "invalid choice: 'dask'"),
+    "out is a file": (["generate", "--out", "{file}"], "existing file"),
+    "demo out is a file": (["demo", "--out", "{file}"], "existing file"),
+    "out under a file": (["generate", "--out", "{file}/sub"], "is a file"),
+    "out not writable": (["generate", "--out", "/proc/gi-bench-test/data"], "not writable"),
+}
+
+
+@pytest.mark.parametrize("case", list(BAD))
+def test_bad_input_is_one_line_exit_2_and_writes_nothing(case, tmp_path, a_file):
+    argv, needle = BAD[case]
+    out = tmp_path / "out"
+    argv = [a.format(out=out, file=a_file) for a in argv]
+    before = sorted(os.listdir(tmp_path))
+    r = gi(*argv, cwd=tmp_path)
+    assert r.returncode == 2, (r.returncode, r.stdout, r.stderr)
+    assert "Traceback" not in r.stderr
+    lines = r.stderr.strip().splitlines()
+    assert len(lines) == 1, r.stderr
+    assert lines[0].startswith("gi-bench: error: ") and "; " in lines[0], lines[0]
+    assert needle in lines[0], lines[0]
+    assert r.stdout == ""
+    assert sorted(os.listdir(tmp_path)) == before
+    assert not out.exists()
+    assert a_file.read_text() == "x"
+
+
+COLUMNS = ["scene", "split", "rooms", "triangles", "lights", "scene points", "queries", "time (s)"]
+
+
+def _table(stdout: str) -> tuple[list[str], list[list[str]], list[str]]:
+    lines = [ln for ln in stdout.splitlines() if ln.strip()]
+    header = lines[0]
+    assert re.split(r"\s{2,}", header.strip()) == COLUMNS
+    rows = [re.split(r"\s{2,}", ln.strip()) for ln in lines if not ln.startswith(("-", "scene "))]
+    body = [r for r in rows if r[0] != "total"]
+    total = [r for r in rows if r[0] == "total"]
+    assert len(total) == 1
+    return header, body, total[0]
+
+
+def test_demo_prints_the_summary_table_and_resumes(tmp_path):
+    from gi_bench.dataset.manifest import Manifest, RunLog, SceneMeta
+    from gi_bench.generators.presets import get_preset
+
+    out = tmp_path / "demo"
+    r = gi("demo", "--out", out, timeout=300)
+    assert r.returncode == 0, r.stderr
+    _, body, total = _table(r.stdout)
+    manifest = Manifest.load(out / "manifest.json")
+    assert manifest.preset == "tiny" and manifest.seed == 0
+    assert manifest.num_scenes == get_preset("tiny").num_scenes
+    assert [row[0] for row in body] == manifest.scene_ids()
+    times = RunLog.load(out / "run.json").scene_times()
+    for row in body:
+        meta = SceneMeta.load(out / "scenes" / row[0] / "meta.json")
+        assert row[1:7] == [meta.split, str(meta.rooms), str(meta.triangles), str(meta.num_lights),
+                            str(meta.scene_points.count), str(meta.queries.count)]
+        assert float(row[7]) == pytest.approx(times[row[0]], abs=0.006)
+    # the total row sums the columns (total has no split cell)
+    assert int(total[2]) == sum(int(row[3]) for row in body)
+    assert int(total[5]) == sum(int(row[6]) for row in body)
+
+    again = gi("demo", "--out", out)
+    assert again.returncode == 0, again.stderr
+    assert again.stdout == r.stdout  # resumed: nothing regenerated, times from the run records
+    assert all(s.status == "skipped" for s in RunLog.load(out / "run.json").runs[-1].scenes.values())
