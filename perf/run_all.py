@@ -60,7 +60,7 @@ def main() -> None:
          f"{workers['scenes']} `{workers['preset']}` scenes, median of {workers['repeat']})",
          workers["speedup"] >= 1.7),
     ]
-    stamp = dt.datetime.now(dt.timezone.utc).strftime("%Y-%m-%d %H:%M UTC")
+    stamp = dt.datetime.now(dt.UTC).strftime("%Y-%m-%d %H:%M UTC")
     table = [f"Measured {stamp} on {machine()} (`python perf/run_all.py{' --quick' if args.quick else ''}`).", "",
              "| benchmark | target | measured | met |", "|---|---|---|---|"]
     table += [f"| {a} | {b} | {c} | {'yes' if ok else '**no**'} |" for a, b, c, ok in rows]

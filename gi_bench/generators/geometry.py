@@ -223,5 +223,8 @@ def add_sphere(soup: TriSoup, center, radius: float, density: float = 0.0) -> Ba
     area = np.linalg.norm(np.cross(v[:, 1] - v[:, 0], v[:, 2] - v[:, 0]), axis=1)
     faces = faces[area > 1e-12]
     soup.add(verts, faces, nrm, True)
-    inscribed = radius * math.cos(math.pi / seg) * math.cos(math.pi / stacks) * (1.0 - 1e-6)
+    # a triangle's closest point to the centre is at most half a cell diagonal (in angle) from
+    # its vertices; 1 % margin covers the flat-cell approximation
+    half_diagonal = 0.5 * math.hypot(math.pi / stacks, 2 * math.pi / seg)
+    inscribed = radius * math.cos(half_diagonal) * 0.99
     return Ball(center=tuple(c), radius=float(inscribed))

@@ -36,7 +36,12 @@ LIGHT_GAP = 5e-4  # the rect light sits this far below its housing
 def _cct_rgb_cached(cct_k: int) -> tuple[float, float, float]:
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
+        # importing colour-science switches numpy's global print options to legacy 1.13;
+        # put them back so nothing else in the process changes behaviour
+        options = np.get_printoptions()
         import colour
+
+        np.set_printoptions(**options)
 
         xy = colour.temperature.CCT_to_xy_Kang2002(float(cct_k))
         xyz = colour.xy_to_XYZ(xy)

@@ -153,7 +153,8 @@ def _face_normals_raw(verts: np.ndarray, faces: np.ndarray) -> np.ndarray:
 
 def _f32(value: Any) -> float:
     """A float32 attribute value as the shortest decimal that rounds to it (0.8f -> 0.8)."""
-    return float(str(np.float32(value)))
+    # format_float_scientific(unique=True) ignores global print options (which other libraries change)
+    return float(np.format_float_scientific(np.float32(value), unique=True))
 
 
 def _srgb_to_linear(c: np.ndarray) -> np.ndarray:

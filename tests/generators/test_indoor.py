@@ -17,7 +17,10 @@ def _same(a, b):
         if ma.face_albedo is not None:
             np.testing.assert_array_equal(ma.face_albedo, mb.face_albedo)
     assert a.materials == b.materials
-    assert [(lt.name, lt.intensity, lt.color) for lt in a.lights] == [(lt.name, lt.intensity, lt.color) for lt in b.lights]
+    def key(s):
+        return [(lt.name, lt.intensity, lt.color) for lt in s.lights]
+
+    assert key(a) == key(b)
 
 
 def test_scene_is_a_pure_function_of_preset_seed_index():

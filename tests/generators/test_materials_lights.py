@@ -1,6 +1,8 @@
 """Palettes, patterns, CCT colours and light units."""
 
 import math
+import subprocess
+import sys
 
 import numpy as np
 import pytest
@@ -75,3 +77,13 @@ def test_ceiling_panels_face_down_inside_the_room():
         assert room.x0 < x - lt.width / 2 and x + lt.width / 2 < room.x1
         assert room.y0 < y - lt.height / 2 and y + lt.height / 2 < room.y1
         assert z < room.ceiling_z and not any(s.contains(lt.position[None])[0] for s in solids)
+
+
+def test_cct_conversion_leaves_numpy_print_options_alone():
+    # regression: importing colour-science set numpy's legacy="1.13" printing process-wide,
+    # which changed str(np.float32) and broke the USD reader's float round trip. A fresh
+    # process, so the first import really happens.
+    code = ("import numpy as np; before = np.get_printoptions(); "
+            "from gi_bench.generators.lights import cct_to_rgb; cct_to_rgb(3123.0); "
+            "assert np.get_printoptions() == before, np.get_printoptions()")
+    subprocess.run([sys.executable, "-c", code], check=True)
