@@ -81,6 +81,16 @@ def build_parser() -> argparse.ArgumentParser:
     )
     _add_generate_args(demo, with_preset=False)
     demo.set_defaults(func=cmd_demo)
+
+    inspect = sub.add_parser(
+        "inspect", help="read any USD scene into gi-bench's canonical frame and summarise it",
+        description="Read SCENE (any UsdGeom/UsdPreviewSurface/UsdLux stage, any up axis and units) "
+                    "and print what gi-bench sees: meshes, triangles, materials, lights, bounds in "
+                    "metres (Z up) and every reader warning. Exit 1 when --validate finds errors.",
+    )
+    inspect.add_argument("scene", metavar="SCENE", help="a .usd/.usda/.usdc/.usdz file")
+    inspect.add_argument("--validate", action="store_true", help="also run every pxr.UsdValidation validator")
+    inspect.set_defaults(func=cmd_inspect)
     return parser
 
 
@@ -115,11 +125,44 @@ def cmd_demo(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_inspect(args: argparse.Namespace) -> int:
+    import warnings
+
+    from gi_bench.usd import UsdReadWarning, read_usd, validate_stage
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", UsdReadWarning)  # listed below instead
+        scene = read_usd(args.scene)
+    lo, hi = scene.bounds()
+    kinds: dict[str, int] = {}
+    for lt in scene.lights:
+        kinds[lt.kind] = kinds.get(lt.kind, 0) + 1
+    textured = sum(m.face_albedo is not None for m in scene.meshes)
+    print(f"scene      {args.scene}")
+    print(f"meshes     {len(scene.meshes)} ({textured} with per-face albedo)")
+    print(f"triangles  {scene.num_triangles}")
+    print(f"materials  {len(scene.materials)} (glossy: {'yes' if scene.any_glossy else 'no'})")
+    print(f"lights     {len(scene.lights)}" + (f" ({', '.join(f'{v} {k}' for k, v in sorted(kinds.items()))})"
+                                               if kinds else ""))
+    print(f"bounds     [{lo[0]:.3f}, {lo[1]:.3f}, {lo[2]:.3f}] .. [{hi[0]:.3f}, {hi[1]:.3f}, {hi[2]:.3f}] m, Z up")
+    reader_warnings = scene.metadata.get("reader_warnings", [])
+    print(f"warnings   {len(reader_warnings)}")
+    for w in reader_warnings:
+        print(f"  - {w}")
+    if args.validate:
+        errors = validate_stage(args.scene)
+        print(f"validation {len(errors)} error(s)")
+        for e in errors:
+            print(f"  - {e}")
+        return 1 if errors else 0
+    return 0
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
     if args.command is None:
-        parser.error("no command given (choose generate or demo)")
+        parser.error("no command given (choose generate, demo or inspect)")
     try:
         return args.func(args)
     except GiBenchError as exc:
@@ -128,6 +171,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     except KeyboardInterrupt:
         print(f"{PROG}: interrupted; rerun the same command to resume", file=sys.stderr)
         return EXIT_INTERRUPTED
+    except BrokenPipeError:  # e.g. `gi-bench inspect X | head`: the reader left, nothing to report
+        import os
+
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return 0
 
 
 if __name__ == "__main__":

@@ -55,6 +55,21 @@ def scene_rng(preset: str, seed: int, index: int, stream: str) -> np.random.Gene
     return np.random.default_rng(scene_seed_sequence(preset, seed, index, stream))
 
 
+ROOM_KINDS: tuple[str, ...] = ("living", "bedroom", "office", "dining", "hallway")
+
+
+def _assign_room_kinds(rooms: list[Room], rng: np.random.Generator) -> None:
+    """Largest room of a multi-room plan is the living room, tiny ones hallways, the rest drawn."""
+    largest = max(rooms, key=lambda r: r.area)
+    for r in rooms:
+        if r.area < 6.0:
+            r.kind = "hallway"
+        elif len(rooms) > 1 and r is largest:
+            r.kind = "living"
+        else:
+            r.kind = str(rng.choice(["bedroom", "office", "dining", "living"], p=[0.45, 0.2, 0.15, 0.2]))
+
+
 def _centroids(mesh: Mesh) -> np.ndarray:
     return mesh.vertices[mesh.faces].astype(np.float64).mean(axis=1)
 
@@ -202,6 +217,7 @@ def generate_scene(preset: str | Preset, seed: int, index: int) -> Scene:
     rng_layout = scene_rng(p.name, seed, index, "layout")
     plan = make_floorplan(p, rng_layout)
     rooms = plan.rooms()
+    _assign_room_kinds(rooms, rng_layout)
     scene = Scene(rooms=rooms, openings=list(plan.openings))
     rng_materials = scene_rng(p.name, seed, index, "materials")
     _shell_meshes(plan, rooms, p, rng_materials, scene)

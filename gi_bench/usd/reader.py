@@ -486,6 +486,23 @@ class _Reader:
         self.warnings.append(text)
         warnings.warn(text, UsdReadWarning, stacklevel=4)
 
+    def _warn_sublayer_metrics(self, up: str, mpu: float) -> None:
+        """USD applies only the root layer's upAxis/metersPerUnit; say so when a used layer disagrees."""
+        root_layer = self.stage.GetRootLayer()
+        for layer in self.stage.GetUsedLayers():
+            if layer == root_layer or layer.anonymous:
+                continue
+            meta = layer.pseudoRoot
+            other_mpu = meta.GetInfo("metersPerUnit") if meta.HasInfo("metersPerUnit") else None
+            other_up = meta.GetInfo("upAxis") if meta.HasInfo("upAxis") else None
+            if other_mpu is not None and not np.isclose(float(other_mpu), mpu):
+                self.warn("/", f"layer {layer.identifier} declares metersPerUnit {float(other_mpu):g} but the stage "
+                               f"uses {mpu:g} (OpenUSD applies only the root layer's); its geometry is read in the "
+                               "stage's units")
+            if other_up is not None and other_up != up:
+                self.warn("/", f"layer {layer.identifier} declares upAxis {other_up} but the stage uses {up} "
+                               "(OpenUSD applies only the root layer's); its geometry is read in the stage's frame")
+
     def _unique(self, name: str, taken: set[str]) -> str:
         return unique_name(name, taken, self._next_suffix.setdefault(id(taken), {}))
 
@@ -510,6 +527,7 @@ class _Reader:
         if not mpu > 0:
             self.warn(root, f"metersPerUnit {mpu} is not positive; used 1")
             mpu = 1.0
+        self._warn_sublayer_metrics(up, mpu)
         conv = np.eye(4)
         conv[:3, :3] = mpu * (_Y_TO_Z if up == UsdGeom.Tokens.y else np.eye(3))
         self.conversion = conv
