@@ -38,8 +38,10 @@ def main() -> None:
     tiny = bench("bench_scene.py", "--preset", "tiny", "--scenes", n)
     mega = bench("bench_scene.py", "--preset", "mega", "--scenes", "1" if args.quick else "3")
     points = bench("bench_points.py", "--scenes", "1" if args.quick else "3")
-    workers = bench("bench_workers.py", "--preset", "small", "--scenes", "6" if args.quick else "8",
-                    "--repeat", "1" if args.quick else "3")
+    # throughput is a steady-state figure: `paper` scenes (~3 s each) dwarf the ~1 s start-up of
+    # a worker process; the `small` row shows the start-up-bound case for comparison
+    workers = bench("bench_workers.py", "--preset", "paper", "--scenes", "8", "--repeat", "1" if args.quick else "3")
+    workers_small = bench("bench_workers.py", "--preset", "small", "--scenes", "8", "--repeat", "1")
     rows = [
         ("`tiny` scene: generate + write + sample", "≤ 2 s",
          f"{tiny['median']['total']:.2f} s median of {tiny['scenes']} (max {tiny['max_total_s']:.2f} s; "
@@ -59,11 +61,15 @@ def main() -> None:
          f"{workers['speedup']:.2f}× ({workers['median_1_worker_s']:.1f} s vs {workers['median_2_workers_s']:.1f} s, "
          f"{workers['scenes']} `{workers['preset']}` scenes, median of {workers['repeat']})",
          workers["speedup"] >= 1.7),
+        ("(for comparison) `--workers 2` on tiny workloads", "none",
+         f"{workers_small['speedup']:.2f}× ({workers_small['median_1_worker_s']:.1f} s vs "
+         f"{workers_small['median_2_workers_s']:.1f} s, {workers_small['scenes']} `small` scenes: worker start-up "
+         "dominates)", True),
     ]
     stamp = dt.datetime.now(dt.UTC).strftime("%Y-%m-%d %H:%M UTC")
     table = [f"Measured {stamp} on {machine()} (`python perf/run_all.py{' --quick' if args.quick else ''}`).", "",
              "| benchmark | target | measured | met |", "|---|---|---|---|"]
-    table += [f"| {a} | {b} | {c} | {'yes' if ok else '**no**'} |" for a, b, c, ok in rows]
+    table += [f"| {a} | {b} | {c} | {('yes' if ok else '**no**') if b != 'none' else '–'} |" for a, b, c, ok in rows]
     block = "\n".join([BEGIN, *table, END])
     path = HERE / "RESULTS.md"
     text = path.read_text() if path.exists() else "# Performance results\n\n## Issue 2: generator\n\n"
