@@ -44,7 +44,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from gi_bench.generators.geometry import TriSoup, _ring_segments, add_box, add_cylinder, add_sphere
+from gi_bench.generators.geometry import TriSoup, add_box, add_cylinder, add_sphere, exact_cos_sin, ring_segments
 from gi_bench.scene import Ball, Box, Cylinder, Light, Solid
 
 MATERIAL_CLASSES: tuple[str, ...] = ("wood", "metal", "fabric", "plastic", "ceramic", "leather", "paper",
@@ -398,7 +398,7 @@ def _lamp_head(b: _Builder, rng: np.random.Generator, z_shade: float, radius: fl
     b.cyl("shade", "lampshade", 0.0, 0.0, z_shade, z_shade + shade_h, radius, inner=inner)
     b.cyl("hub", "metal", 0.0, 0.0, hub_z0, hub_z1, hub_r)
     # spokes point at vertices of the shade's polygon, so their ends sit inside the wall
-    seg = _ring_segments(radius, b.density)
+    seg = ring_segments(radius, b.density)
     length = inner + 0.002
     for j in range(3):
         a = 2 * math.pi * round(j * seg / 3) / seg
@@ -924,15 +924,6 @@ def build_piece(kind: str, rng: np.random.Generator, density: float, ceiling_hei
 # --- moving pieces -----------------------------------------------------------------------------
 
 
-def _cos_sin(yaw: float) -> tuple[float, float]:
-    """cos and sin, exact at multiples of 90° so wall-aligned pieces stay exactly aligned."""
-    q = yaw / (math.pi / 2)
-    k = round(q)
-    if abs(q - k) < 1e-12:
-        return [(1.0, 0.0), (0.0, 1.0), (-1.0, 0.0), (0.0, -1.0)][k % 4]
-    return math.cos(yaw), math.sin(yaw)
-
-
 def _move_solid(s: Solid, rot: np.ndarray, t: np.ndarray, yaw: float) -> Solid:
     c = rot @ np.asarray(s.center, np.float64) + t
     center = (float(c[0]), float(c[1]), float(c[2]))
@@ -947,7 +938,7 @@ def _move_solid(s: Solid, rot: np.ndarray, t: np.ndarray, yaw: float) -> Solid:
 
 def transform_piece(piece: Piece, x: float, y: float, z: float, yaw: float) -> Piece:
     """A copy of `piece` rotated about Z by `yaw` (radians), then moved by (x, y, z)."""
-    cs, sn = _cos_sin(yaw)
+    cs, sn = exact_cos_sin(yaw)
     rot = np.array([[cs, -sn, 0.0], [sn, cs, 0.0], [0.0, 0.0, 1.0]])
     t = np.array([x, y, z], np.float64)
     parts = []

@@ -99,6 +99,15 @@ def grid_quad(origin: np.ndarray, u: np.ndarray, v: np.ndarray, nu: int, nv: int
     return verts, faces, normals
 
 
+def exact_cos_sin(yaw: float) -> tuple[float, float]:
+    """cos and sin of `yaw`, exact at multiples of 90° so wall-aligned pieces stay exactly aligned."""
+    q = yaw / (math.pi / 2)
+    k = round(q)
+    if abs(q - k) < 1e-12:
+        return [(1.0, 0.0), (0.0, 1.0), (-1.0, 0.0), (0.0, -1.0)][k % 4]
+    return math.cos(yaw), math.sin(yaw)
+
+
 def _rot_z(yaw: float) -> np.ndarray:
     c, s = math.cos(yaw), math.sin(yaw)
     return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
@@ -143,7 +152,7 @@ def add_quad(soup: TriSoup, origin, u, v, density: float = 0.0, exposed: bool = 
     soup.add(verts, faces, normals, exposed)
 
 
-def _ring_segments(radius: float, density: float) -> int:
+def ring_segments(radius: float, density: float) -> int:
     # 12 segments minimum; grows with the detail knob and the circumference
     return max(12, int(math.ceil(2 * math.pi * radius * max(density, 1.0) * 2)))
 
@@ -155,7 +164,7 @@ def add_cylinder(soup: TriSoup, center, radius: float, height: float, density: f
     Sides are smooth-shaded, caps flat. Returns its solid.
     """
     c = np.asarray(center, np.float64)
-    seg = _ring_segments(radius, density)
+    seg = ring_segments(radius, density)
     rings = _segments(height, density)
     ang = np.linspace(0.0, 2 * math.pi, seg, endpoint=False)
     z = np.linspace(-height / 2, height / 2, rings + 1)
@@ -206,7 +215,7 @@ def add_cylinder(soup: TriSoup, center, radius: float, height: float, density: f
 def add_sphere(soup: TriSoup, center, radius: float, density: float = 0.0) -> Ball:
     """A smooth UV sphere. Returns its solid."""
     c = np.asarray(center, np.float64)
-    seg = _ring_segments(radius, density)
+    seg = ring_segments(radius, density)
     stacks = max(6, seg // 2)
     theta = np.linspace(0.0, math.pi, stacks + 1)
     phi = np.linspace(0.0, 2 * math.pi, seg, endpoint=False)

@@ -48,6 +48,7 @@ from gi_bench.generators.furniture import (
     rug_piece,
     transform_piece,
 )
+from gi_bench.generators.geometry import exact_cos_sin
 from gi_bench.scene import Opening, Room
 
 CLEARANCE = 0.05  # metres between pieces, and between a piece and a wall it does not touch
@@ -97,14 +98,6 @@ PRIORITY: dict[str, float] = {
 # --- 2D geometry ---------------------------------------------------------------------------------
 
 
-def _cos_sin(yaw: float) -> tuple[float, float]:
-    q = yaw / (math.pi / 2)
-    k = round(q)
-    if abs(q - k) < 1e-12:
-        return [(1.0, 0.0), (0.0, 1.0), (-1.0, 0.0), (0.0, -1.0)][k % 4]
-    return math.cos(yaw), math.sin(yaw)
-
-
 @dataclass
 class _Rect:
     """An oriented rectangle: centre, half sizes along its own axes, yaw."""
@@ -116,11 +109,11 @@ class _Rect:
     yaw: float = 0.0
 
     def axes(self) -> tuple[tuple[float, float], tuple[float, float]]:
-        c, s = _cos_sin(self.yaw)
+        c, s = exact_cos_sin(self.yaw)
         return (c, s), (-s, c)
 
     def aabb_half(self) -> tuple[float, float]:
-        c, s = _cos_sin(self.yaw)
+        c, s = exact_cos_sin(self.yaw)
         return abs(c) * self.hx + abs(s) * self.hy, abs(s) * self.hx + abs(c) * self.hy
 
     def to_local(self, x: float, y: float) -> tuple[float, float]:

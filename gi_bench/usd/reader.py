@@ -328,6 +328,16 @@ class _MeshContext:
     tri_poly: np.ndarray      # [T] polygon of each triangle
     num_points: int
 
+    def expected_count(self, interp: str) -> int | None:
+        """How many values a primvar of interpolation `interp` needs on this mesh (None: unknown)."""
+        return {
+            UsdGeom.Tokens.constant: 1,
+            UsdGeom.Tokens.uniform: len(self.counts),
+            UsdGeom.Tokens.vertex: self.num_points,
+            UsdGeom.Tokens.varying: self.num_points,
+            UsdGeom.Tokens.faceVarying: len(self.fvi),
+        }.get(interp)
+
 
 _CHANNELS = {"rgb": (0, 1, 2), "r": (0, 0, 0), "g": (1, 1, 1), "b": (2, 2, 2), "a": (3, 3, 3),
              "rgba": (0, 1, 2)}
@@ -675,13 +685,7 @@ class _Reader:
             values = np.concatenate([values, np.repeat(values[:, -1:], width - n, axis=1)], axis=1)
         values = values[:, :width]
         interp = pv.GetInterpolation()
-        expected = {
-            UsdGeom.Tokens.constant: 1,
-            UsdGeom.Tokens.uniform: len(ctx.counts),
-            UsdGeom.Tokens.vertex: ctx.num_points,
-            UsdGeom.Tokens.varying: ctx.num_points,
-            UsdGeom.Tokens.faceVarying: len(ctx.fvi),
-        }.get(interp)
+        expected = ctx.expected_count(interp)
         if expected is None or len(values) < expected:
             self.warn(ctx.path, f"primvar {name!r} has {len(values)} values for {interp} interpolation "
                                 f"(needs {expected}); ignored")
@@ -870,13 +874,7 @@ class _Reader:
         if values is None or len(values) == 0:
             return None, None
         values = np.asarray(values, np.float32).reshape(-1, 3)
-        expected = {
-            UsdGeom.Tokens.constant: 1,
-            UsdGeom.Tokens.uniform: len(ctx.counts),
-            UsdGeom.Tokens.vertex: ctx.num_points,
-            UsdGeom.Tokens.varying: ctx.num_points,
-            UsdGeom.Tokens.faceVarying: len(ctx.fvi),
-        }.get(interp)
+        expected = ctx.expected_count(interp)
         if expected is None or len(values) < expected:
             self.warn(ctx.path, f"{len(values)} normals for {interp} interpolation (needs {expected}); "
                                 "computed flat normals instead")
