@@ -171,6 +171,21 @@ class Light:
             value = value / self.area()
         return value
 
+    def irradiance(self) -> np.ndarray:
+        """[3] irradiance (W·m⁻²) a distant light delivers to a surface facing it.
+
+        UsdLux: a normalized distant light's intensity·2^exposure·color *is* that irradiance;
+        otherwise it is the radiance of a disk of angular diameter `angle`, whose solid angle
+        is 2π(1 − cos(angle/2)).
+        """
+        if self.kind != "distant":
+            raise ValueError(f"irradiance() is defined for distant lights, not {self.kind!r}")
+        value = self.intensity * 2.0**self.exposure * np.asarray(self.color, dtype=np.float64)
+        if self.normalize:
+            return value
+        half = np.radians(self.angle) / 2.0
+        return value * 2.0 * np.pi * (1.0 - np.cos(half))
+
     @property
     def position(self) -> np.ndarray:
         return self.transform[:3, 3].copy()

@@ -1,0 +1,1 @@
+"""Scene -> Mitsuba 3: backend, scene conversion, query-point estimator, views."""

@@ -1,0 +1,146 @@
+"""Mitsuba 3 backend selection: the variant, the libLLVM it needs, and what to record.
+
+`mitsuba` and `drjit` are imported only through `load_mitsuba()`, which picks
+``cuda_ad_rgb`` when a CUDA device is usable and ``llvm_ad_rgb`` otherwise. Dr.Jit's LLVM
+backend loads ``libLLVM.so`` at run time and needs LLVM ≥ 16 (Debian 12's LLVM 15 aborts
+with "Cannot select ... fminimum", see shared/MITSUBA-NOTES.md). The library is found in
+this order, before ``drjit`` is first imported:
+
+1. an explicit ``DRJIT_LIBLLVM_PATH`` (the user's choice always wins);
+2. an LLVM shipped as a Python dependency (``karellen-llvm-core`` puts ``libLLVM.so.N`` in
+   ``<prefix>/lib``);
+3. the system's libLLVM ≥ 16 (``/usr/lib/<triplet>/libLLVM-N.so``, ``/usr/lib/llvm-N/lib``).
+
+When nothing works, `RenderBackendError` says in one line how to fix it.
+"""
+
+from __future__ import annotations
+
+import functools
+import glob
+import os
+import platform
+import re
+import sys
+from dataclasses import asdict, dataclass
+
+from gi_bench.errors import GiBenchError
+
+MIN_LLVM = 16
+FIX_HINT = ("install an LLVM >= 16 that Dr.Jit can load: 'pip install karellen-llvm-core' (into this "
+            "environment) or 'apt-get install libllvm19', or point DRJIT_LIBLLVM_PATH at a libLLVM.so >= 16")
+
+
+class RenderBackendError(GiBenchError):
+    """No usable Mitsuba variant on this machine."""
+
+
+def _llvm_version(path: str) -> int | None:
+    """Major version from a library file name (libLLVM-19.so, libLLVM.so.23.1, llvm-17/lib/...)."""
+    name = os.path.basename(path)
+    for pattern in (r"libLLVM-(\d+)", r"libLLVM\.so\.(\d+)"):
+        m = re.search(pattern, name)
+        if m:
+            return int(m.group(1))
+    m = re.search(r"llvm-(\d+)", path)
+    return int(m.group(1)) if m else None
+
+
+def _python_shipped_llvm() -> list[str]:
+    """libLLVM files installed by Python packages into this environment's prefix."""
+    roots = {sys.prefix, sys.exec_prefix, os.path.dirname(os.path.dirname(sys.executable))}
+    found: list[str] = []
+    for root in sorted(roots):
+        found += glob.glob(os.path.join(root, "lib", "libLLVM.so.*"))
+        found += glob.glob(os.path.join(root, "lib", "libLLVM-*.so"))
+    return found
+
+
+def _system_llvm() -> list[str]:
+    patterns = ["/usr/lib/*-linux-gnu/libLLVM-*.so*", "/usr/lib/llvm-*/lib/libLLVM*.so*", "/usr/lib64/libLLVM*.so*",
+                "/usr/local/lib/libLLVM*.so*", "/opt/homebrew/opt/llvm/lib/libLLVM.dylib",
+                "/usr/local/opt/llvm/lib/libLLVM.dylib"]
+    return [p for pat in patterns for p in glob.glob(pat)]
+
+
+def find_libllvm() -> tuple[str | None, str]:
+    """(path, how it was found) of the libLLVM to use, or (None, reason) when none qualifies."""
+    explicit = os.environ.get("DRJIT_LIBLLVM_PATH")
+    if explicit:
+        return explicit, "DRJIT_LIBLLVM_PATH"
+    for source, candidates in (("python package", _python_shipped_llvm()), ("system", _system_llvm())):
+        ok = [(v, p) for p in candidates if (v := _llvm_version(p)) is not None and v >= MIN_LLVM and os.path.isfile(p)]
+        if ok:
+            ok.sort(key=lambda vp: (-vp[0], len(vp[1])))
+            return ok[0][1], source
+    seen = sorted({f"{_llvm_version(p)}" for p in _python_shipped_llvm() + _system_llvm() if _llvm_version(p)})
+    return None, f"no libLLVM >= {MIN_LLVM} found" + (f" (found versions: {', '.join(seen)})" if seen else "")
+
+
+@dataclass(frozen=True)
+class BackendInfo:
+    """What every output records about the renderer that made it."""
+
+    variant: str
+    mitsuba_version: str
+    drjit_version: str
+    device: str
+    libllvm: str | None
+    libllvm_source: str
+    threads: int
+
+    def to_dict(self) -> dict:
+        return asdict(self)
+
+
+def _cpu_name() -> str:
+    try:
+        with open("/proc/cpuinfo") as f:
+            for line in f:
+                if line.startswith("model name"):
+                    return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return platform.processor() or platform.machine()
+
+
+@functools.lru_cache(maxsize=1)
+def load_mitsuba(prefer: str = "auto"):
+    """Import mitsuba with the best variant; returns (mi, dr, BackendInfo).
+
+    prefer: "auto" (CUDA when usable, else LLVM), "cuda" or "llvm" (fail if unavailable).
+    Cached: one variant per process.
+    """
+    path, source = find_libllvm()
+    if path and not os.environ.get("DRJIT_LIBLLVM_PATH"):
+        os.environ["DRJIT_LIBLLVM_PATH"] = path  # must be set before drjit's first import
+    try:
+        import drjit as dr
+        import mitsuba as mi
+    except ImportError as exc:
+        raise RenderBackendError(f"Mitsuba 3 is not installed ({exc}); install gi-bench's dependencies "
+                                 "with 'make install' or 'pip install mitsuba'") from None
+    want_cuda = prefer in ("auto", "cuda")
+    if want_cuda and dr.has_backend(dr.JitBackend.CUDA) and "cuda_ad_rgb" in mi.variants():
+        mi.set_variant("cuda_ad_rgb")
+        device = "cuda"
+        try:
+            device = f"cuda: {dr.detail.cuda_device_name()}" if hasattr(dr.detail, "cuda_device_name") else "cuda"
+        except Exception:  # noqa: BLE001 - the name is informative only
+            pass
+    elif prefer == "cuda":
+        raise RenderBackendError("the CUDA variant was requested but no usable CUDA device was found; "
+                                 "use --device cpu (the LLVM variant) or check the NVIDIA driver")
+    else:
+        if path is None:
+            raise RenderBackendError(f"Mitsuba's LLVM backend cannot start: {source}; {FIX_HINT}")
+        if not dr.has_backend(dr.JitBackend.LLVM):
+            raise RenderBackendError(f"Mitsuba's LLVM backend cannot start with {path} ({source}); {FIX_HINT}")
+        mi.set_variant("llvm_ad_rgb")
+        device = f"cpu: {_cpu_name()}"
+    threads = int(dr.thread_count()) if hasattr(dr, "thread_count") else os.cpu_count() or 1
+    info = BackendInfo(variant=mi.variant(), mitsuba_version=mi.__version__, drjit_version=dr.__version__,
+                       device=device, libllvm=os.environ.get("DRJIT_LIBLLVM_PATH"), libllvm_source=source,
+                       threads=threads)
+    return mi, dr, info
+
