@@ -18,6 +18,7 @@ import pyarrow.parquet as pq
 
 from gi_bench.dataset.schema import (
     FORMAT_VERSION,
+    GROUND_TRUTH_COLUMNS,
     QUERY_CHANNEL_COLUMNS,
     SCENE_POINT_COLUMNS,
 )
@@ -135,3 +136,37 @@ def read_queries(path: str | os.PathLike) -> tuple[np.ndarray, np.ndarray]:
         raise UsageError(f"{str(path)!r} has duplicate query_id values; query ids must be unique per scene")
     values = _columns_to_array(table, QUERY_CHANNEL_COLUMNS, path, "query")
     return query_id, values
+
+
+_GT_FLOATS = GROUND_TRUTH_COLUMNS[1:7]
+
+
+def write_ground_truth(path: str | os.PathLike, query_id: np.ndarray, irradiance: np.ndarray,
+                       stderr: np.ndarray, spp: np.ndarray) -> None:
+    """Write `ground_truth.parquet`: query_id (uint32), irradiance_r/g/b and their standard
+    errors (float32, W·m⁻²), spp (uint32 samples spent)."""
+    query_id = np.asarray(query_id)
+    m = len(query_id)
+    if query_id.dtype != np.uint32:
+        raise ValueError(f"query_id must be uint32, got {query_id.dtype}")
+    values = np.concatenate([np.asarray(irradiance, np.float32).reshape(m, 3),
+                             np.asarray(stderr, np.float32).reshape(m, 3)], axis=1)
+    if not np.isfinite(values).all() or (values < 0).any():
+        raise ValueError("ground truth must be finite and non-negative")
+    spp = np.asarray(spp)
+    if spp.shape != (m,) or spp.dtype != np.uint32:
+        raise ValueError(f"spp must be [{m}] uint32, got {spp.shape} {spp.dtype}")
+    arrays = _float_table(values, _GT_FLOATS, "ground truth")
+    _write(path, [pa.array(query_id), *arrays, pa.array(spp)], list(GROUND_TRUTH_COLUMNS))
+
+
+def read_ground_truth(path: str | os.PathLike) -> dict[str, np.ndarray]:
+    """{"query_id": [m] uint32, "irradiance": [m, 3], "stderr": [m, 3] float32, "spp": [m] uint32}."""
+    dtypes = {"query_id": pa.uint32(), "spp": pa.uint32(), **{c: pa.float32() for c in _GT_FLOATS}}
+    table = _read_table(path, GROUND_TRUTH_COLUMNS, dtypes, "ground truth")
+    values = _columns_to_array(table, _GT_FLOATS, path, "ground truth")
+    query_id = table.column("query_id").to_numpy().astype(np.uint32, copy=False)
+    if len(np.unique(query_id)) != len(query_id):
+        raise UsageError(f"{str(path)!r} has duplicate query_id values; query ids must be unique per scene")
+    return {"query_id": query_id, "irradiance": values[:, :3], "stderr": values[:, 3:],
+            "spp": table.column("spp").to_numpy().astype(np.uint32, copy=False)}

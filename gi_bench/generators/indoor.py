@@ -34,7 +34,7 @@ from gi_bench.scene import Light, Material, Mesh, Room, Scene
 # Independent random streams of one scene, by purpose. Append only: the position of a name
 # is part of the data contract (changing it changes every dataset).
 STREAMS: tuple[str, ...] = ("layout", "furniture", "materials", "lights", "scene_points", "query_points",
-                            "cameras")
+                            "cameras", "references")
 
 SKY_RADIANCE_RANGE = (20.0, 80.0)  # W·sr⁻¹·m⁻², exterior sky panels (presets with exterior_emitter)
 

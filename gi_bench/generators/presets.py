@@ -62,6 +62,11 @@ class Preset:
     # point sets
     scene_points: int = 20_000
     query_points: int = 2_097_152
+    # references (Mitsuba): adaptive sampling until the relative standard error of each query
+    # point's irradiance (luminance) is at most the target, or the sample cap is reached
+    reference_target_rel_error: float = 0.02
+    reference_min_spp: int = 32
+    reference_max_spp: int = 4096
 
     def to_dict(self) -> dict:
         return dataclasses.asdict(self)

@@ -16,6 +16,7 @@ def _cube_layer(path, mpu, up):
     mesh.CreatePointsAttr([(0, 0, 0), (1, 0, 0), (1, 1, 0), (0, 1, 0)])
     mesh.CreateFaceVertexCountsAttr([4])
     mesh.CreateFaceVertexIndicesAttr([0, 1, 2, 3])
+    mesh.CreateSubdivisionSchemeAttr(UsdGeom.Tokens.none)
     stage.SetDefaultPrim(root.GetPrim())
     stage.Save()
 

@@ -1,0 +1,89 @@
+"""Query-point ground truth of a scene: Mitsuba references with their noise, and what was dropped.
+
+`query_ground_truth(scene, queries, settings)` converts the scene to Mitsuba
+(`to_mitsuba`), runs the adaptive probe-ray estimator (`estimate_irradiance`) on the query
+points and returns, for the points that pass the probe check, irradiance (W·m⁻²), its
+standard error and the samples spent. Points the probe check rejects (occluded, inside
+geometry, back-facing, black) are dropped by the caller from both the queries and the
+ground truth, and counted per reason in the scene's metadata, never kept silently.
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass, field
+
+import numpy as np
+
+from gi_bench.scene import Scene
+
+LUMINANCE = np.array([0.2126, 0.7152, 0.0722])
+
+
+@dataclass(frozen=True)
+class ReferenceSettings:
+    target_rel_error: float = 0.02
+    min_spp: int = 32
+    max_spp: int = 4096
+    seed: int = 0
+    allow_dark: bool = False
+
+    def validate(self) -> list[str]:
+        problems = []
+        if not 0 < self.target_rel_error < 1:
+            problems.append(f"target relative error must be in (0, 1), got {self.target_rel_error}")
+        if self.min_spp < 2:
+            problems.append(f"min spp must be at least 2 (a standard error needs two samples), got {self.min_spp}")
+        if self.max_spp < self.min_spp:
+            problems.append(f"max spp ({self.max_spp}) must be at least min spp ({self.min_spp})")
+        return problems
+
+    def to_dict(self) -> dict:
+        return asdict(self)
+
+
+@dataclass
+class QueryGroundTruth:
+    keep: np.ndarray        # [M] bool: passed the probe check
+    irradiance: np.ndarray  # [K, 3] float32 for the kept points, in input order
+    stderr: np.ndarray      # [K, 3] float32
+    spp: np.ndarray         # [K] uint32
+    stats: dict = field(default_factory=dict)
+
+
+def _relative_error(irradiance: np.ndarray, stderr: np.ndarray) -> np.ndarray:
+    y = irradiance.astype(np.float64) @ LUMINANCE
+    sy = np.sqrt((stderr.astype(np.float64) ** 2) @ (LUMINANCE**2))
+    return np.divide(sy, y, out=np.zeros_like(y), where=y > 0)
+
+
+def query_ground_truth(scene: Scene, queries: np.ndarray, settings: ReferenceSettings) -> QueryGroundTruth:
+    """Reference irradiance at query points ([M, 9] or at least [M, 6]: position, normal)."""
+    from gi_bench.render.estimator import REJECT_REASONS, estimate_irradiance
+    from gi_bench.render.mitsuba_scene import to_mitsuba
+
+    converted = to_mitsuba(scene, allow_dark=settings.allow_dark)
+    q = np.asarray(queries, np.float32)
+    est = estimate_irradiance(converted.mi_scene, q[:, :3], q[:, 3:6], target_rel_error=settings.target_rel_error,
+                              min_spp=settings.min_spp, max_spp=settings.max_spp, seed=settings.seed)
+    keep = np.asarray(est.valid, bool)
+    irr, err = est.irradiance[keep], est.stderr[keep]
+    spp = est.spp[keep].astype(np.uint32)
+    rel = _relative_error(irr, err)
+    dropped = {name: int((est.reject_reason == code).sum()) for code, name in enumerate(REJECT_REASONS) if code}
+    stats = {
+        "queries_in": int(len(q)),
+        "queries_kept": int(keep.sum()),
+        "dropped": dropped,
+        "spp_total": int(est.spp.sum()),
+        "spp_median": float(np.median(spp)) if len(spp) else 0.0,
+        "spp_max": int(spp.max()) if len(spp) else 0,
+        "rel_error_median": float(np.median(rel)) if len(rel) else 0.0,
+        "rel_error_p95": float(np.percentile(rel, 95)) if len(rel) else 0.0,
+        "converged_fraction": float((rel <= settings.target_rel_error).mean()) if len(rel) else 1.0,
+        "settings": settings.to_dict(),
+        "backend": converted.stats.get("backend", {}),
+    }
+    timing = {"seconds": float(est.seconds), "paths": int(est.paths),
+              "paths_per_s": float(est.paths / est.seconds) if est.seconds > 0 else 0.0}
+    return QueryGroundTruth(keep=keep, irradiance=irr.astype(np.float32), stderr=err.astype(np.float32), spp=spp,
+                            stats={**stats, "timing": timing})
