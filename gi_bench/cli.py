@@ -52,7 +52,12 @@ def _add_generate_args(p: argparse.ArgumentParser, with_preset: bool) -> None:
                    help="worker processes, each single-threaded (default: 1)")
     from gi_bench.dataset.executors import EXECUTORS  # stdlib only at import time
 
-    p.add_argument("--executor", default="local", choices=list(EXECUTORS), help="task backend (default: local)")
+    p.add_argument("--executor", default="local", choices=list(EXECUTORS),
+                   help="task backend (default: local); dask runs one Dask task per scene on a local "
+                        "cluster of W single-threaded processes, or on --dask-address")
+    p.add_argument("--dask-address", default=None, metavar="tcp://HOST:PORT",
+                   help="with --executor dask: use the running Dask scheduler at this address (its "
+                        "workers must see DIR; --workers is then unused) instead of a local cluster")
     p.add_argument("--overwrite", action="store_true",
                    help="regenerate every scene, replacing a gi-bench dataset of another preset or "
                         "seed in DIR (other files are never replaced)")
@@ -105,6 +110,7 @@ def _generate_config(args: argparse.Namespace, **overrides):
         "workers": args.workers,
         "overwrite": getattr(args, "overwrite", False),
         "executor": args.executor,
+        "dask_address": args.dask_address,
     }
     fields.update(overrides)
     return GenerateConfig(**fields)

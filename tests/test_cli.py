@@ -62,7 +62,7 @@ BAD = {
     "negative seed": (["generate", "--out", "{out}", "--seed", "-1"], "--seed"),
     "zero workers": (["generate", "--out", "{out}", "--workers", "0"], "--workers"),
     "demo zero workers": (["demo", "--out", "{out}", "--workers", "0"], "--workers"),
-    "unknown executor": (["generate", "--out", "{out}", "--executor", "dask"], "invalid choice: 'dask'"),
+    "unknown executor": (["generate", "--out", "{out}", "--executor", "dsk"], "invalid choice: 'dsk'"),
     "out is a file": (["generate", "--out", "{file}"], "existing file"),
     "demo out is a file": (["demo", "--out", "{file}"], "existing file"),
     "out under a file": (["generate", "--out", "{file}/sub"], "is a file"),

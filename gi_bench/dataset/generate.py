@@ -31,6 +31,8 @@ disk space). ``run.json`` is kept and gets a new record.
 
 from __future__ import annotations
 
+import dataclasses
+import errno
 import os
 import socket
 import sys
@@ -51,7 +53,7 @@ from gi_bench.dataset.atomic import (
     new_token,
     sha256_file,
 )
-from gi_bench.dataset.executors import EXECUTORS, make_executor, parent_alive
+from gi_bench.dataset.executors import EXECUTORS, check_dask_address, make_executor, parent_alive
 from gi_bench.dataset.layout import (
     LOCK_NAME,
     MANIFEST_NAME,
@@ -95,6 +97,7 @@ class GenerateConfig:
     workers: int = 1
     overwrite: bool = False
     executor: str = "local"
+    dask_address: str | None = None  # tcp://HOST:PORT of a running scheduler (executor "dask")
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "out", Path(self.out))
@@ -122,7 +125,18 @@ class GenerateConfig:
             problems.append(f"--workers must be at least 1, got {self.workers!r}; pass a positive count")
         if self.executor not in EXECUTORS:
             problems.append(f"unknown executor {self.executor!r}; choose one of: {', '.join(EXECUTORS)}")
+        if self.dask_address is not None:
+            if self.executor != "dask":
+                problems.append(f"--dask-address needs --executor dask (this run: --executor {self.executor}); "
+                                "add --executor dask or drop --dask-address")
+            problem = check_dask_address(self.dask_address)
+            if problem:
+                problems.append(problem)
         return problems
+
+    def executor_options(self) -> dict[str, Any]:
+        """Keyword arguments of `make_executor` beyond the name and worker count."""
+        return {"address": self.dask_address} if self.dask_address is not None else {}
 
     def resolved_num_scenes(self, preset) -> int:
         return preset.num_scenes if self.num_scenes is None else int(self.num_scenes)
@@ -272,7 +286,15 @@ def generate_scene_task(config: GenerateConfig, split: str, index: int) -> Scene
         (tmp / META_NAME).write_text(meta.to_json(), encoding="utf-8")
         if not parent_alive():
             raise GiBenchError("the process that started this worker has gone; not committing the scene")
-        commit_dir(tmp, layout.scene_dir(sid))
+        try:
+            commit_dir(tmp, layout.scene_dir(sid))
+        except OSError as exc:
+            # Another attempt of this task committed first (a retry after a worker died
+            # between commit and report, or a duplicate run of it): keep that folder.
+            if exc.errno not in (errno.EEXIST, errno.ENOTEMPTY) or not layout.scene_dir(sid).is_dir():
+                raise
+            _check_same_scene(layout.scene_dir(sid), tmp, meta)
+            discard(tmp)
     except GiBenchError as exc:
         discard(tmp)
         raise type(exc)(f"scene {sid}: {exc}") from None
@@ -280,6 +302,19 @@ def generate_scene_task(config: GenerateConfig, split: str, index: int) -> Scene
         discard(tmp)
         raise
     return SceneResult(sid, split, int(index), meta, time.perf_counter() - t0)
+
+
+def _check_same_scene(final: Path, tmp: Path, meta: SceneMeta) -> None:
+    """Raise unless the committed folder `final` holds exactly what `tmp` holds."""
+    try:
+        same = (final / META_NAME).read_bytes() == (tmp / META_NAME).read_bytes() and all(
+            sha256_file(final / name) == rec.sha256 for name, rec in meta.files.items()
+        )
+    except OSError:
+        same = False
+    if not same:
+        raise GiBenchError(f"{str(final)!r} was written meanwhile with other content; "
+                           "make sure one gi-bench run at a time writes this folder, then rerun")
 
 
 # --- the existing folder -----------------------------------------------------------------------
@@ -595,12 +630,18 @@ def generate_dataset(config: GenerateConfig, progress: Progress | None = None) -
     state = inspect_existing(layout, identity, plan)
     if state.differences and not config.overwrite:
         _refuse_differences(layout.root, state.differences)
-    executor = make_executor(config.executor, config.workers)
+    executor = make_executor(config.executor, config.workers, **config.executor_options())
     progress = progress if progress is not None else auto_progress()
 
     t0 = time.perf_counter()
-    layout.root.mkdir(parents=True, exist_ok=True)
-    with DirectoryLock(layout.lock_path):
+    try:
+        executor.start()  # e.g. reach the Dask scheduler: fails before anything is written
+        layout.root.mkdir(parents=True, exist_ok=True)
+    except BaseException:
+        executor.close(cancel=True)
+        raise
+    # (closing twice is harmless: the inner `with executor` closes it after the last scene)
+    with executor, DirectoryLock(layout.lock_path):
         # Again under the lock: another process may have written meanwhile.
         state = inspect_existing(layout, identity, plan)
         if state.differences and not config.overwrite:
@@ -633,14 +674,19 @@ def generate_dataset(config: GenerateConfig, progress: Progress | None = None) -
             metas = dict(state.complete)
             progress.start(len(plan), skipped)
             done = len(skipped)
+            # Tasks may run in other processes or on other machines (with another cwd).
+            task_config = dataclasses.replace(config, out=layout.root.absolute())
             with executor:
-                tasks = [(config, p.split, p.index) for p in todo]
+                tasks = [(task_config, p.split, p.index) for p in todo]
                 for _, result in executor.map_unordered(generate_scene_task, tasks):
                     metas[result.scene_id] = result.meta
                     record.scenes[result.scene_id] = SceneRun("generated", round(result.wall_s, 4))
                     done += 1
                     progress.scene_done(result.scene_id, "generated", result.wall_s, done, len(plan))
                     run_log.write(force=False)
+            # Every task has finished; scratch left now is from workers that died mid-scene.
+            for leftover in layout.scratch_entries():
+                discard(leftover)
 
             manifest = _build_manifest(layout, preset, config.seed, plan, metas)
             atomic_write_text(layout.manifest_path, manifest.to_json())
