@@ -1,0 +1,358 @@
+"""Query-point irradiance estimator: E(p, n) with its standard error, by Mitsuba's path tracer.
+
+`estimate_irradiance(mi_scene, points, normals)` returns an `IrradianceEstimate` with, per
+query point, the irradiance ``E`` [W/m², RGB] arriving at the point over the hemisphere of its
+normal, the standard error of that mean, the samples spent, and whether the point passed the
+probe check (with a reason code when it did not).
+
+Estimator ("probe ray", shared/MITSUBA-NOTES.md)
+-------------------------------------------------
+A ray starts ``PROBE_OFFSET`` = 1 mm above the point along its normal, points back along
+−normal with ``maxt`` = 2 mm, and goes to the ``path`` integrator's ``sample()``
+(``max_depth = -1``: unlimited, Russian roulette from the default ``rr_depth`` 5, so no
+truncation bias). Its first hit is the query point itself, so the sample is
+``Lo = Le + ρ/π · E`` with Mitsuba's own next-event estimation, BSDF sampling and MIS at the
+point, and the irradiance sample is ``E = π (Lo − Le) / ρ`` per channel, with ``Le`` the
+emitted radiance at the hit (``si.emitter(scene).eval(si)``, 0 where none) and ``ρ`` the
+diffuse reflectance (``bsdf.eval_diffuse_reflectance(si)``). Both are evaluated once per
+point during the probe check; they are deterministic.
+
+This holds only where the BSDF at the point is Lambertian (reflection lobe exactly
+``DiffuseReflection``): a glossy, specular, transmissive or null lobe would add light that is
+not ``ρ/π·E``, so such points raise `ValueError` (the scene converter must give query surfaces
+a ``diffuse`` BSDF). ``E`` is measured about the shading normal, which the probe check
+requires to agree with the query normal (flat-shaded meshes give exactly the geometric one).
+
+Lanes are point-major (lane = point · spp + sample); the ``independent`` sampler is seeded
+per launch with a seed derived from (``seed``, launch number) by `numpy.random.SeedSequence`,
+so launches are independent and a run is a pure function of its inputs (scene, points,
+normals and every keyword, ``batch_lanes`` included). Sample counts and seeds enter the
+kernels through ``dr.opaque``, input buffers are 64-byte aligned and vectors are read back
+one component at a time (sizes and alignments would otherwise be baked into the kernels): one
+set of kernels serves every round and every call on a scene.
+
+Probe check (once per point, before sampling)
+---------------------------------------------
+Codes in `REJECT_REASONS`, checked in this order:
+
+1. ``occluded`` (1): the probe hits something before ``PROBE_OFFSET − PROBE_TOLERANCE``
+   (0.5 mm: a surface lies just above the point), or the probe origin is inside a solid: a
+   second ray from the probe origin along +normal first hits a surface from behind (a point
+   under a box resting on, or sunk into, the floor; a point inside a wall).
+2. ``missed`` (4): no hit within ``PROBE_OFFSET ± PROBE_TOLERANCE`` (no surface at the point,
+   e.g. a point in empty space).
+3. ``back_facing`` (2): the surface is there but its geometric or shading normal has a dot
+   product ≤ ``NORMAL_DOT_MIN`` (0.9) with the query normal (flipped normal, wrong face).
+   A point whose flipped normal points into a closed solid is reported as ``occluded``
+   (its probe origin is inside the solid).
+4. ``black`` (3): some channel of ρ is below ``BLACK_ALBEDO`` (1e-3): that channel's ``E``
+   cannot be recovered from ``Lo`` (a stricter rule than "max ρ < 1e-3", which would leave
+   a NaN or noise-dominated channel; gi-bench's generators keep every channel ≥ 0.02).
+
+Rejected points get NaN irradiance and stderr, spp 0, ``valid`` False; the caller drops and
+counts them (`IrradianceEstimate.reject_counts`).
+
+Adaptive sampling
+-----------------
+Every valid point gets ``min_spp`` samples; then rounds double the sample count of each point
+still above target (capped at ``max_spp``) until its relative standard error is
+≤ ``target_rel_error`` or it reaches ``max_spp``. Doubling keeps one sample count per round
+for all its points, costs at most 2× the samples an oracle would need, and needs ≤ 8 rounds
+from 32 to 4096 spp. A converged point leaves the lane set and costs nothing more. The
+relative error is that of luminance ``Y = 0.2126 R + 0.7152 G + 0.0722 B``: the standard error
+of the per-sample ``Y`` over its mean (``Y`` is summed per sample, so channel correlations
+count). A point whose samples are all exactly 0 after ``min_spp`` is done (E = 0, stderr 0).
+Each launch reduces its samples per point in float64 (a second, small kernel in which each
+point's lane sums its consecutive samples in order: deterministic), and rounds are combined by
+running sums (Σx, Σx², ΣY², n) in float64 on the numpy side; the standard error of channel c
+is ``sqrt(s²_c / n)`` with ``s²_c`` the unbiased sample variance.
+
+Stopping on an estimated error is a data-dependent rule: per-sample values are right-skewed,
+so a run that has not yet met its rare large samples shows both a low mean and a low error and
+stops early. Measured on a closed test room (200 points, 8 seeds, against 65536 spp): at the
+defaults (2 %, 32..4096 spp) the relative bias is −0.14 % ± 0.05 % (≈ 0.07 × target) and the
+z-scores have mean −0.1, std 1.03, 95 % within 2σ; fixed spp shows no bias. Lower targets
+shrink it proportionally.
+
+One launch traces at most ``batch_lanes`` lanes (points are split, and a point's samples too
+when one round needs more than ``batch_lanes``), which bounds memory.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+from gi_bench.render.backend import load_mitsuba
+
+REJECT_REASONS: tuple[str, ...] = ("ok", "occluded", "back_facing", "black", "missed")
+REJECT_OK, REJECT_OCCLUDED, REJECT_BACK_FACING, REJECT_BLACK, REJECT_MISSED = range(5)
+
+PROBE_OFFSET = 1e-3  # m: probe origin above the point (1e-6..4e-3 worked, MITSUBA-NOTES)
+PROBE_TOLERANCE = 0.5e-3  # m: accepted |t - PROBE_OFFSET| of the probe's hit
+NORMAL_DOT_MIN = 0.9
+BLACK_ALBEDO = 1e-3
+LUMINANCE = np.array([0.2126, 0.7152, 0.0722])  # Rec.709 luminance weights of linear RGB
+RR_DEPTH = 5
+
+
+@dataclass
+class IrradianceEstimate:
+    """Per-query-point irradiance estimates (M points)."""
+
+    irradiance: np.ndarray  # [M, 3] float32, W/m², mean over samples (NaN where rejected)
+    stderr: np.ndarray  # [M, 3] float32, standard error of the mean (NaN where rejected)
+    spp: np.ndarray  # [M] uint32 samples spent (0 where rejected)
+    valid: np.ndarray  # [M] bool: passed the probe check
+    reject_reason: np.ndarray  # [M] uint8 index into REJECT_REASONS (0 = ok)
+    paths: int  # total paths traced (= spp.sum())
+    seconds: float  # wall time of the call, probe check included, after a sync
+    rel_error: np.ndarray  # [M] float32 luminance relative standard error (NaN where rejected)
+    rounds: int = 0  # sampling rounds run
+
+    def reject_counts(self) -> dict[str, int]:
+        """Number of points per reason code name ("ok" counts the valid ones)."""
+        counts = np.bincount(self.reject_reason, minlength=len(REJECT_REASONS))
+        return {name: int(c) for name, c in zip(REJECT_REASONS, counts, strict=True)}
+
+    @property
+    def paths_per_second(self) -> float:
+        return self.paths / self.seconds if self.seconds > 0 else float("nan")
+
+
+def _launch_seed(seed: int, launch: int) -> int:
+    return int(np.random.SeedSequence([seed & 0xFFFFFFFF, seed >> 32, launch]).generate_state(1, np.uint32)[0])
+
+
+def _aligned_f32(a: np.ndarray) -> np.ndarray:
+    """Contiguous float32 copy at a 64-byte boundary. Dr.Jit reads numpy input in place and
+    marks the load's alignment in the kernel, so buffers of varying alignment would compile one
+    kernel per alignment."""
+    buf = np.empty(a.size + 16, np.float32)
+    start = (-buf.ctypes.data % 64) // 4
+    out = buf[start:start + a.size]
+    out[:] = a
+    return out
+
+
+def _check_inputs(points, normals) -> tuple[np.ndarray, np.ndarray]:
+    p = np.asarray(points, dtype=np.float64)
+    n = np.asarray(normals, dtype=np.float64)
+    if p.ndim != 2 or p.shape[1] != 3 or n.shape != p.shape:
+        raise ValueError(f"points and normals must both be [M, 3]; got {p.shape} and {n.shape}")
+    bad = ~(np.isfinite(p).all(1) & np.isfinite(n).all(1))
+    if bad.any():
+        raise ValueError(f"{int(bad.sum())} query points have non-finite positions or normals "
+                         f"(first at index {int(np.flatnonzero(bad)[0])})")
+    length = np.linalg.norm(n, axis=1)
+    zero = length < 1e-6
+    if zero.any():
+        raise ValueError(f"{int(zero.sum())} query normals have (near-)zero length "
+                         f"(first at index {int(np.flatnonzero(zero)[0])})")
+    return p, n / length[:, None]
+
+
+class _Tracer:
+    """Mitsuba objects and the two kernels (probe, sample) for one scene."""
+
+    def __init__(self, scene):
+        mi, dr, _ = load_mitsuba()
+        if not isinstance(scene, mi.Scene):
+            raise TypeError(f"mi_scene must be a mitsuba Scene of the active variant, got {type(scene).__name__}")
+        if not mi.is_rgb:
+            raise ValueError(f"the estimator needs an RGB variant, not {mi.variant()}")
+        self.mi, self.dr, self.scene = mi, dr, scene
+        self.integrator = mi.load_dict({"type": "path", "max_depth": -1, "rr_depth": RR_DEPTH})
+        self.sampler = mi.load_dict({"type": "independent"})
+
+    def _vec(self, cls, a: np.ndarray):
+        # one array per component: building from a (3, N) buffer recompiles (MITSUBA-NOTES)
+        return cls(*(self.mi.Float(_aligned_f32(a[:, k])) for k in range(3)))
+
+    def probe(self, p: np.ndarray, n: np.ndarray):
+        """Probe check of B points: (reason [B] uint8, Le [B,3], rho [B,3], lambertian [B] bool)."""
+        mi, dr = self.mi, self.dr
+        qn = self._vec(mi.Vector3f, n)
+        origin = self._vec(mi.Point3f, p + PROBE_OFFSET * n)
+        ray = mi.Ray3f(origin, -qn)
+        ray.maxt = mi.Float(2 * PROBE_OFFSET)
+        si = self.scene.ray_intersect(ray)
+        hit = si.is_valid()
+        bsdf = si.bsdf()
+        rho = bsdf.eval_diffuse_reflectance(si, hit)
+        le = si.emitter(self.scene).eval(si, hit)
+        flags = bsdf.flags()
+        cos_g = dr.dot(si.n, qn)
+        cos_s = dr.dot(si.sh_frame.n, qn)
+        # inside test: the first surface seen from the probe origin along +n is seen from behind
+        escape = self.scene.ray_intersect(mi.Ray3f(origin, qn))
+        inside = escape.is_valid() & (dr.dot(escape.n, qn) > 0)
+        out = [hit, si.t, cos_g, cos_s, inside, flags, rho, le]
+        dr.eval(*out)
+        hit, t, cos_g, cos_s, inside, flags = (np.asarray(x.numpy()) for x in out[:6])
+        rho, le = _components(out[6]).T, _components(out[7]).T
+        t = np.where(hit, t, np.inf)
+        reason = np.full(len(p), REJECT_OK, np.uint8)
+        black = ~(rho.min(axis=1) >= BLACK_ALBEDO)
+        mismatch = ~((cos_g > NORMAL_DOT_MIN) & (cos_s > NORMAL_DOT_MIN))
+        in_window = np.abs(t - PROBE_OFFSET) <= PROBE_TOLERANCE
+        early = t < PROBE_OFFSET - PROBE_TOLERANCE
+        # assign in reverse priority so the first rule in the docstring wins
+        reason[black] = REJECT_BLACK
+        reason[mismatch] = REJECT_BACK_FACING
+        reason[~in_window] = REJECT_MISSED
+        reason[early | inside] = REJECT_OCCLUDED
+        lobes = flags.astype(np.int64) & int(mi.BSDFFlags.All)
+        lambertian = lobes == int(mi.BSDFFlags.DiffuseReflection)
+        return reason, le, rho, lambertian
+
+    def sample(self, p: np.ndarray, n: np.ndarray, le: np.ndarray, rho: np.ndarray, spp: int, seed: int):
+        """spp irradiance samples of each of P points, reduced per point in float64:
+        (Σx [P, 3], Σx² [P, 3], ΣY² [P]) with Y the per-sample luminance."""
+        mi, dr = self.mi, self.dr
+        count = len(p) * spp
+        lane = dr.arange(mi.UInt32, count)
+        pid = lane // dr.opaque(mi.UInt32, spp)
+
+        def per_lane(cls, a):
+            v = self._vec(cls, a)
+            return cls(*(dr.gather(mi.Float, v[k], pid) for k in range(3)))
+
+        origin = per_lane(mi.Point3f, p + PROBE_OFFSET * n)
+        direction = per_lane(mi.Vector3f, -n)
+        le_lane = per_lane(mi.Color3f, le)
+        scale_lane = per_lane(mi.Color3f, math.pi / rho)
+        ray = mi.Ray3f(origin, direction)
+        ray.maxt = mi.Float(2 * PROBE_OFFSET)
+        self.sampler.seed(dr.opaque(mi.UInt32, seed), count)
+        with dr.suspend_grad():
+            lo, _, _ = self.integrator.sample(self.scene, self.sampler, mi.RayDifferential3f(ray))
+        e = (mi.Color3f(lo) - le_lane) * scale_lane
+        dr.eval(e)
+        return self._point_sums(e, len(p), spp)
+
+    def _point_sums(self, e, points: int, spp: int):
+        """Per-point float64 sums of the evaluated samples e (lanes point-major): one kernel of
+        `points` lanes, each summing its spp samples in order (deterministic; the loop bound is
+        opaque, so one kernel serves every spp)."""
+        mi, dr = self.mi, self.dr
+        f64 = dr.float64_array_t(mi.Float)
+        w = [float(c) for c in LUMINANCE]
+        count = dr.opaque(mi.UInt32, spp)
+        first = dr.arange(mi.UInt32, points) * count
+        zero = dr.zeros(f64, points)
+
+        def body(i, s1r, s1g, s1b, s2r, s2g, s2b, sy2):
+            x = [f64(dr.gather(mi.Float, e[c], first + i)) for c in range(3)]
+            y = w[0] * x[0] + w[1] * x[1] + w[2] * x[2]
+            return (i + 1, s1r + x[0], s1g + x[1], s1b + x[2],
+                    s2r + x[0] * x[0], s2g + x[1] * x[1], s2b + x[2] * x[2], sy2 + y * y)
+
+        state = (dr.zeros(mi.UInt32, points),) + (zero,) * 7
+        out = dr.while_loop(state, lambda i, *_: i < count, body, mode="symbolic")[1:]
+        dr.eval(*out)
+        out = [np.asarray(v.numpy(), np.float64) for v in out]  # reading back syncs
+        return np.stack(out[0:3], 1), np.stack(out[3:6], 1), out[6]
+
+
+def _components(v, dtype=np.float64) -> np.ndarray:
+    """[3, N] numpy copy of an evaluated 3-vector, one component at a time (the (3, N) export of a
+    whole vector is a kernel with the lane count baked in, recompiled for every size)."""
+    return np.stack([np.asarray(v[k].numpy(), dtype) for k in range(3)])
+
+
+def estimate_irradiance(mi_scene, points: np.ndarray, normals: np.ndarray, *, target_rel_error: float = 0.02,
+                        min_spp: int = 32, max_spp: int = 4096, seed: int = 0,
+                        batch_lanes: int = 2**21) -> IrradianceEstimate:
+    """Irradiance at query points (positions [M,3], normals [M,3]) of a loaded Mitsuba scene.
+
+    Samples each valid point until the luminance relative standard error is at most
+    ``target_rel_error`` or ``max_spp`` samples were spent (``min_spp = max_spp``: fixed
+    spp). See the module docstring for the estimator, the probe check and the schedule.
+    """
+    t_start = time.perf_counter()
+    if not target_rel_error > 0:
+        raise ValueError(f"target_rel_error must be > 0, got {target_rel_error}")
+    if min_spp < 2 or max_spp < min_spp:
+        raise ValueError(f"need 2 <= min_spp <= max_spp, got min_spp={min_spp}, max_spp={max_spp}")
+    if batch_lanes < 1:
+        raise ValueError(f"batch_lanes must be >= 1, got {batch_lanes}")
+    if seed < 0:
+        raise ValueError(f"seed must be >= 0, got {seed}")
+    p, n = _check_inputs(points, normals)
+    m = len(p)
+    tracer = _Tracer(mi_scene)
+
+    reason = np.zeros(m, np.uint8)
+    le = np.zeros((m, 3))
+    rho = np.ones((m, 3))
+    lambertian = np.ones(m, bool)
+    for start in range(0, m, batch_lanes):
+        sl = slice(start, min(m, start + batch_lanes))
+        reason[sl], le[sl], rho[sl], lambertian[sl] = tracer.probe(p[sl], n[sl])
+    valid = reason == REJECT_OK
+    glossy = valid & ~lambertian
+    if glossy.any():
+        raise ValueError(f"{int(glossy.sum())} query points lie on surfaces whose BSDF is not purely Lambertian "
+                         f"(first at index {int(np.flatnonzero(glossy)[0])}); E = π(Lo − Le)/ρ needs a 'diffuse' "
+                         "BSDF at query points")
+
+    s1 = np.zeros((m, 3))  # Σx per channel
+    s2 = np.zeros((m, 3))  # Σx² per channel
+    sy2 = np.zeros(m)  # Σ Y² of per-sample luminance
+    count = np.zeros(m, np.int64)
+    todo = np.flatnonzero(valid)
+    done_at, total, launch, rounds = 0, min_spp, 0, 0
+    while todo.size:
+        add = total - done_at
+        chunk = min(add, batch_lanes)
+        group = max(1, batch_lanes // chunk)
+        for g in range(0, todo.size, group):
+            ids = todo[g:g + group]
+            for s0 in range(0, add, chunk):
+                k = min(chunk, add - s0)
+                a1, a2, ay2 = tracer.sample(p[ids], n[ids], le[ids], rho[ids], k, _launch_seed(seed, launch))
+                launch += 1
+                # a NaN or inf sample makes its point's sums non-finite (finite float32 samples
+                # cannot overflow a float64 sum)
+                bad = ~(np.isfinite(a2).all(1) & np.isfinite(ay2))
+                if bad.any():
+                    raise FloatingPointError(f"Mitsuba returned non-finite radiance samples at {int(bad.sum())} "
+                                             f"query points (first at index {int(ids[bad][0])})")
+                s1[ids] += a1
+                s2[ids] += a2
+                sy2[ids] += ay2
+        count[todo] = total
+        done_at = total
+        rounds += 1
+        rel = _relative_error(s1[todo], sy2[todo], count[todo])
+        todo = todo[(rel > target_rel_error) & (count[todo] < max_spp)]
+        total = min(2 * total, max_spp)
+
+    with np.errstate(invalid="ignore", divide="ignore"):
+        nn = count[:, None].astype(np.float64)
+        mean = s1 / nn
+        var = np.maximum(s2 - s1 * s1 / nn, 0.0) / (nn - 1)
+        se = np.sqrt(var / nn)
+    mean[~valid] = np.nan
+    se[~valid] = np.nan
+    rel = np.full(m, np.nan)
+    rel[valid] = _relative_error(s1[valid], sy2[valid], count[valid])
+    paths = int(count.sum())
+    return IrradianceEstimate(irradiance=mean.astype(np.float32), stderr=se.astype(np.float32),
+                              spp=count.astype(np.uint32), valid=valid, reject_reason=reason, paths=paths,
+                              seconds=time.perf_counter() - t_start, rel_error=rel.astype(np.float32),
+                              rounds=rounds)
+
+
+def _relative_error(s1: np.ndarray, sy2: np.ndarray, count: np.ndarray) -> np.ndarray:
+    """Luminance standard error / luminance mean from running sums; 0 where every sample is 0."""
+    nn = count.astype(np.float64)
+    sy1 = s1 @ LUMINANCE
+    with np.errstate(invalid="ignore", divide="ignore"):
+        var = np.maximum(sy2 - sy1 * sy1 / nn, 0.0) / (nn - 1)
+        rel = np.sqrt(var / nn) / (sy1 / nn)
+    return np.where(sy2 == 0, 0.0, rel)

@@ -1,0 +1,375 @@
+"""Tests of gi_bench.render.estimator: analytic cases, linearity, calibration, adaptivity, probe check.
+
+Tier 1 compares with closed forms (furnace box; floor under a rectangular light, exact form
+factor) within 3 standard errors of the pooled or per-point estimate, with enough samples that
+a 10 % bias would fail. Tier 2/3 checks the estimator's own error bars against a high-spp
+reference (a calibration test), adaptivity, the probe check's reason codes and determinism.
+Scenes are built directly with ``mi.load_dict``.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from scipy import integrate, stats
+
+from gi_bench.render.backend import load_mitsuba
+from gi_bench.render.estimator import (
+    REJECT_BACK_FACING,
+    REJECT_BLACK,
+    REJECT_MISSED,
+    REJECT_OCCLUDED,
+    REJECT_OK,
+    REJECT_REASONS,
+    estimate_irradiance,
+)
+
+mi, dr, _INFO = load_mitsuba()
+T = mi.ScalarTransform4f
+
+
+# ---------------------------------------------------------------------------------------------
+# scene helpers
+
+
+def _frame(normal) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(u, v, n): unit tangents with u × v = n."""
+    n = np.asarray(normal, float) / np.linalg.norm(normal)
+    axis = np.eye(3)[int(np.argmin(np.abs(n)))]
+    u = axis - n * (axis @ n)
+    u /= np.linalg.norm(u)
+    return u, np.cross(n, u), n
+
+
+def _rgb(value) -> list[float]:
+    return [float(x) for x in np.broadcast_to(value, 3)]
+
+
+def _rect(center, normal, half_u: float, half_v: float, albedo, radiance=None) -> dict:
+    """One-sided rectangle facing `normal` with half extents along the tangents of `_frame`."""
+    u, v, n = _frame(normal)
+    m = np.eye(4)
+    m[:3, 0], m[:3, 1], m[:3, 2], m[:3, 3] = u * half_u, v * half_v, n, center
+    d = {"type": "rectangle", "to_world": T(m.tolist()),
+         "bsdf": {"type": "diffuse", "reflectance": {"type": "rgb", "value": _rgb(albedo)}}}
+    if radiance is not None:
+        d["emitter"] = {"type": "area", "radiance": {"type": "rgb", "value": _rgb(radiance)}}
+    return d
+
+
+def _rect_points(center, normal, half_u: float, half_v: float, k: int, rng, margin: float = 0.1):
+    u, v, n = _frame(normal)
+    s = rng.uniform(-1 + margin, 1 - margin, (k, 2))
+    p = np.asarray(center, float) + s[:, :1] * half_u * u + s[:, 1:] * half_v * v
+    return p, np.tile(n, (k, 1))
+
+
+CUBE_FACES = [((0, 0, -1), (0, 0, 1)), ((0, 0, 1), (0, 0, -1)), ((-1, 0, 0), (1, 0, 0)),
+              ((1, 0, 0), (-1, 0, 0)), ((0, -1, 0), (0, 1, 0)), ((0, 1, 0), (0, -1, 0))]
+
+
+def furnace(albedo: float, radiance: float = 1.0):
+    """[-1, 1]³ box of six inward-facing rectangles, all emitting `radiance` with `albedo`."""
+    return mi.load_dict({"type": "scene", **{f"wall{i}": _rect(c, n, 1, 1, albedo, radiance)
+                                              for i, (c, n) in enumerate(CUBE_FACES)}})
+
+
+def furnace_points(k_per_face: int, rng):
+    ps, ns = zip(*(_rect_points(c, n, 1, 1, k_per_face, rng) for c, n in CUBE_FACES), strict=True)
+    return np.concatenate(ps), np.concatenate(ns)
+
+
+LIGHT_HALF = (0.5, 0.25)  # half extents along x, y of the light in the form-factor scene
+LIGHT_HEIGHT = 1.0
+LIGHT_L = np.array([10.0, 5.0, 2.0])
+
+
+def light_over_floor(radiance=LIGHT_L):
+    """A one-sided rectangular light at z = LIGHT_HEIGHT facing down (black BSDF) over a big floor."""
+    light = _rect((0, 0, LIGHT_HEIGHT), (0, 0, -1), 1, 1, 0.0, radiance)
+    u, v, n = _frame((0, 0, -1))  # place the x/y half extents on the world axes
+    m = np.eye(4)
+    m[:3, 0], m[:3, 1], m[:3, 2], m[:3, 3] = (LIGHT_HALF[0], 0, 0), (0, -LIGHT_HALF[1], 0), n, (0, 0, LIGHT_HEIGHT)
+    light["to_world"] = T(m.tolist())
+    return mi.load_dict({"type": "scene", "light": light, "floor": _rect((0, 0, 0), (0, 0, 1), 20, 20, 0.5)})
+
+
+def _corner_form_factor(a: float, b: float, c: float) -> float:
+    """Differential area → parallel rectangle [0, a] × [0, b] at height c, corner above the point."""
+    if a == 0 or b == 0:
+        return 0.0
+    A, B = a / c, b / c
+    ra, rb = math.sqrt(1 + A * A), math.sqrt(1 + B * B)
+    return (A / ra * math.atan(B / ra) + B / rb * math.atan(A / rb)) / (2 * math.pi)
+
+
+def rect_form_factor(px: float, py: float, x0: float, x1: float, y0: float, y1: float, h: float) -> float:
+    """Up-facing differential area at (px, py, 0) → parallel rectangle [x0,x1]×[y0,y1] at height h.
+
+    Signed sum of four corner rectangles: G(x, y) = sign(x)·sign(y)·F_corner(|x|, |y|) is the
+    form factor to [0, x] × [0, y] with orientation, and F = G(x1,y1) − G(x0,y1) − G(x1,y0) + G(x0,y0).
+    """
+    def g(x: float, y: float) -> float:
+        return math.copysign(1, x) * math.copysign(1, y) * _corner_form_factor(abs(x), abs(y), h)
+    x0, x1, y0, y1 = x0 - px, x1 - px, y0 - py, y1 - py
+    return g(x1, y1) - g(x0, y1) - g(x1, y0) + g(x0, y0)
+
+
+ROOM = 2.0
+ROOM_WALLS = {  # name: (center, inward normal, albedo)
+    "floor": ((1, 1, 0), (0, 0, 1), (0.6, 0.6, 0.6)),
+    "ceiling": ((1, 1, 2), (0, 0, -1), (0.7, 0.7, 0.7)),
+    "left": ((0, 1, 1), (1, 0, 0), (0.7, 0.2, 0.2)),
+    "right": ((2, 1, 1), (-1, 0, 0), (0.2, 0.7, 0.2)),
+    "back": ((1, 2, 1), (0, -1, 0), (0.5, 0.5, 0.6)),
+    "front": ((1, 0, 1), (0, 1, 0), (0.5, 0.5, 0.5)),
+}
+ROOM_LIGHT_HALF = 0.3
+BLOCK = ((1.3, 0.7, 0.5), 0.25)  # center, half size of a floating cube
+
+
+def room(light_radiance: float = 8.0, with_light: bool = True):
+    """Closed 2 m box room, coloured walls, a floating cube, a ceiling light 1 cm below the ceiling."""
+    d = {"type": "scene"}
+    for name, (c, n, a) in ROOM_WALLS.items():
+        d[name] = _rect(c, n, 1, 1, a)
+    if with_light:
+        d["light"] = _rect((1, 1, 1.99), (0, 0, -1), ROOM_LIGHT_HALF, ROOM_LIGHT_HALF, 0.0, light_radiance)
+    (cx, cy, cz), h = BLOCK
+    d["block"] = {"type": "cube", "to_world": T().translate([cx, cy, cz]) @ T().scale(h),
+                  "bsdf": {"type": "diffuse", "reflectance": {"type": "rgb", "value": [0.4, 0.5, 0.7]}}}
+    return mi.load_dict(d)
+
+
+def room_points(k: int, rng):
+    """k points on the floor (outside the cube's footprint), walls and ceiling (outside the light's)."""
+    ps, ns = [], []
+    (cx, cy, _), h = BLOCK
+    while sum(len(p) for p in ps) < k:
+        name = rng.choice(list(ROOM_WALLS))
+        c, n, _ = ROOM_WALLS[name]
+        p, nn = _rect_points(c, n, 1, 1, 1, rng, margin=0.05)
+        if name == "floor" and abs(p[0, 0] - cx) < h + 0.05 and abs(p[0, 1] - cy) < h + 0.05:
+            continue
+        if name == "ceiling" and max(abs(p[0, 0] - 1), abs(p[0, 1] - 1)) < ROOM_LIGHT_HALF + 0.05:
+            continue
+        ps.append(p)
+        ns.append(nn)
+    return np.concatenate(ps), np.concatenate(ns)
+
+
+# ---------------------------------------------------------------------------------------------
+# tier 1: analytic
+
+
+@pytest.mark.parametrize("albedo", [0.5, 0.8])
+def test_furnace_box(albedo):
+    scene = furnace(albedo, radiance=1.0)
+    p, n = furnace_points(8, np.random.default_rng(1))
+    # seed-to-seed, the pooled z of this test had std 1.04 over 200 seeds (a = 0.8)
+    est = estimate_irradiance(scene, p, n, min_spp=1024, max_spp=1024, seed=0)
+    expected = math.pi * 1.0 / (1 - albedo)
+    assert est.valid.all() and (est.spp == 1024).all()
+    z = (est.irradiance - expected) / est.stderr
+    assert np.abs(z).max() < 4.5, z  # per point (48 points × 3 channels)
+    pooled = est.irradiance[:, 1].mean()
+    pooled_se = math.sqrt((est.stderr[:, 1].astype(float) ** 2).sum()) / len(p)
+    assert pooled_se < 0.1 * expected / 3  # a 10 % bias would fail
+    assert abs(pooled - expected) < 3 * pooled_se, (pooled, expected, pooled_se)
+
+
+def test_form_factor_closed_form_matches_quadrature():
+    x0, x1, y0, y1, h = -0.5, 0.5, -0.25, 0.25, 1.0
+    for px, py in [(0, 0), (0.3, 0.1), (0.8, 0.0), (5, 3), (-0.7, 0.6)]:
+        def integrand(y, x, px=px, py=py):
+            return h * h / ((x - px) ** 2 + (y - py) ** 2 + h * h) ** 2 / math.pi  # cos·cos/(π r²)
+        num, _ = integrate.dblquad(integrand, x0, x1, y0, y1, epsabs=1e-12, epsrel=1e-10)
+        assert rect_form_factor(px, py, x0, x1, y0, y1, h) == pytest.approx(num, rel=1e-8)
+
+
+def test_point_under_rectangular_light():
+    scene = light_over_floor()
+    xy = np.array([(0, 0), (0.3, 0.1), (-0.45, 0.2), (0.8, 0.0), (0.0, -0.6), (1.5, 1.0), (5.0, 3.0)])
+    p = np.column_stack([xy, np.zeros(len(xy))])
+    n = np.tile([0.0, 0.0, 1.0], (len(xy), 1))
+    est = estimate_irradiance(scene, p, n, target_rel_error=0.005, min_spp=256, max_spp=16384, seed=5)
+    assert est.valid.all()
+    hx, hy = LIGHT_HALF
+    ff = np.array([rect_form_factor(x, y, -hx, hx, -hy, hy, LIGHT_HEIGHT) for x, y in xy])
+    expected = LIGHT_L[None, :] * math.pi * ff[:, None]
+    z = (est.irradiance - expected) / est.stderr
+    assert np.abs(z).max() < 3, z
+    assert (est.stderr / expected).max() < 0.1 / 3  # a 10 % bias would fail at every point
+
+
+# ---------------------------------------------------------------------------------------------
+# tier 2/3: linearity, calibration, adaptivity, probe check, determinism
+
+
+def test_linear_in_light_radiance():
+    p, n = room_points(40, np.random.default_rng(2))
+    k = 3.7
+    a = estimate_irradiance(room(2.0), p, n, min_spp=64, max_spp=64, seed=11)
+    b = estimate_irradiance(room(2.0 * k), p, n, min_spp=64, max_spp=64, seed=11)
+    np.testing.assert_allclose(b.irradiance, k * a.irradiance, rtol=1e-5, atol=1e-7)
+    np.testing.assert_allclose(b.stderr, k * a.stderr, rtol=1e-4, atol=1e-7)
+    # the adaptive schedule is scale-invariant too
+    a = estimate_irradiance(room(2.0), p, n, target_rel_error=0.05, min_spp=32, max_spp=512, seed=11)
+    b = estimate_irradiance(room(2.0 * k), p, n, target_rel_error=0.05, min_spp=32, max_spp=512, seed=11)
+    assert np.array_equal(a.spp, b.spp)
+    np.testing.assert_allclose(b.irradiance, k * a.irradiance, rtol=1e-5, atol=1e-7)
+
+
+def test_calibrated_against_high_spp_reference():
+    scene = room()
+    p, n = room_points(200, np.random.default_rng(7))
+    # the production defaults (target 2 %, 32..4096 spp); the reference has ~5x smaller errors.
+    # At looser targets (5 %, ~90 spp) the z-scores skew (−0.4) visibly: per-sample values are
+    # right-skewed, so a low mean comes with a low standard error. Even at the defaults the
+    # z-scores have mean ≈ −0.1 and skew ≈ −0.3, so this KS test is strict: 7 of 8 other seed
+    # pairs passed it (the eighth had p = 1e-4 in one channel after a −0.28 mean shift).
+    est = estimate_irradiance(scene, p, n, seed=1)
+    ref = estimate_irradiance(scene, p, n, min_spp=16384, max_spp=16384, seed=2)
+    assert est.valid.all() and ref.valid.all()
+    z = (est.irradiance - ref.irradiance) / np.sqrt(est.stderr.astype(float) ** 2 + ref.stderr.astype(float) ** 2)
+    for c in range(3):
+        assert stats.kstest(z[:, c], "norm").pvalue > 1e-3, c
+        assert 0.90 <= np.mean(np.abs(z[:, c]) < 2) <= 0.99, c
+
+
+def test_adaptive_sampling():
+    scene = room()
+    rng = np.random.default_rng(4)
+    bright_p, bright_n = _rect_points((0.8, 1.2, 0), (0, 0, 1), 0.15, 0.15, 10, rng, margin=0)  # under the light
+    dim_p, dim_n = _rect_points((0.3, 1.0, 2.0), (0, 0, -1), 0.2, 0.6, 10, rng, margin=0)  # ceiling: indirect
+    p, n = np.concatenate([bright_p, dim_p]), np.concatenate([bright_n, dim_n])
+    target, lo, hi = 0.05, 32, 4096
+    est = estimate_irradiance(scene, p, n, target_rel_error=target, min_spp=lo, max_spp=hi, seed=9)
+    assert est.valid.all()
+    assert ((est.rel_error <= target) | (est.spp == hi)).all()
+    assert set(est.spp.tolist()) <= {lo * 2**k for k in range(8)}
+    assert est.paths == int(est.spp.sum())
+    assert np.median(est.spp[:10]) < np.median(est.spp[10:])
+    assert est.rounds == int(np.log2(est.spp.max() // lo)) + 1
+    # points done in a round stop there: the fixed-spp run shares the first launch exactly
+    fixed = estimate_irradiance(scene, p, n, min_spp=lo, max_spp=lo, seed=9)
+    assert (fixed.spp == lo).all() and fixed.rounds == 1 and fixed.paths == lo * len(p)
+    first = est.spp == lo
+    assert first.any()
+    np.testing.assert_array_equal(est.irradiance[first], fixed.irradiance[first])
+    assert not np.array_equal(est.irradiance[~first], fixed.irradiance[~first])
+    # max_spp binds when the target is out of reach
+    capped = estimate_irradiance(scene, p, n, target_rel_error=1e-4, min_spp=lo, max_spp=100, seed=9)
+    assert (capped.spp == 100).all() and capped.rounds == 3 and (capped.rel_error > 1e-4).all()
+
+
+def test_small_batches_split_points_and_samples():
+    scene = room()
+    p, n = room_points(12, np.random.default_rng(5))
+    big = estimate_irradiance(scene, p, n, min_spp=2048, max_spp=2048, seed=1)
+    small = estimate_irradiance(scene, p, n, min_spp=2048, max_spp=2048, seed=2, batch_lanes=1000)
+    assert (small.spp == 2048).all() and small.paths == big.paths
+    z = (small.irradiance - big.irradiance) / np.sqrt(small.stderr.astype(float) ** 2 + big.stderr.astype(float) ** 2)
+    assert np.abs(z).max() < 4.5
+
+
+def test_dark_scene_stops_at_min_spp_with_zero():
+    scene = room(with_light=False)
+    p, n = room_points(10, np.random.default_rng(6))
+    est = estimate_irradiance(scene, p, n, min_spp=32, max_spp=4096)
+    assert est.valid.all() and (est.spp == 32).all() and est.rounds == 1
+    assert (est.irradiance == 0).all() and (est.stderr == 0).all() and (est.rel_error == 0).all()
+
+
+def _probe_scene():
+    d = {"type": "scene", "floor": _rect((0, 0, 0), (0, 0, 1), 10, 10, 0.5),
+         "light": _rect((0, 0, 3), (0, 0, -1), 1, 1, 0.0, 5.0),
+         "black": _rect((-4, 0, 1), (1, 0, 0), 0.5, 0.5, 0.0),
+         # a cube sunk into the floor (bottom 10 cm below it) and one floating 0.7 mm above it
+         "sunk": {"type": "cube", "to_world": T().translate([2, 0, 0.2]) @ T().scale([0.5, 0.5, 0.3])},
+         "floating": {"type": "cube", "to_world": T().translate([-2, 0, 0.3007]) @ T().scale([0.5, 0.5, 0.3])}}
+    return mi.load_dict(d)
+
+
+def test_probe_check_reason_codes():
+    scene = _probe_scene()
+    tilt = np.array([math.sin(math.radians(30)), 0, math.cos(math.radians(30))])
+    cases = [  # (point, normal, expected code)
+        ((3.0, 3.0, 0.0), (0, 0, 1), REJECT_OK),
+        ((2.0, 0.0, 0.0), (0, 0, 1), REJECT_OCCLUDED),  # under the sunk cube (probe origin inside it)
+        ((-2.0, 0.0, 0.0), (0, 0, 1), REJECT_OCCLUDED),  # under the floating cube (hit after 0.3 mm)
+        ((2.0, 0.1, 0.2), (1, 0, 0), REJECT_OCCLUDED),  # inside the cube, no surface near
+        ((3.0, -3.0, 0.0), (0, 0, -1), REJECT_BACK_FACING),  # flipped normal
+        ((-3.0, 3.0, 0.0), tuple(tilt), REJECT_BACK_FACING),  # normal 30° off the surface's
+        ((-4.0, 0.1, 1.0), (1, 0, 0), REJECT_BLACK),
+        ((3.0, 3.0, 5.0), (0, 0, 1), REJECT_MISSED),  # empty space
+        ((3.0, 2.0, 0.0012), (0, 0, 1), REJECT_MISSED),  # 1.2 mm above the floor: nothing at the point
+        ((3.0, 1.0, 0.0003), (0, 0, 1), REJECT_OK),  # 0.3 mm off: within the tolerance
+        ((-3.0, -3.0, 0.0), (0, 0, 1), REJECT_OK),
+    ]
+    p = np.array([c[0] for c in cases], float)
+    n = np.array([c[1] for c in cases], float)
+    code = np.array([c[2] for c in cases])
+    est = estimate_irradiance(scene, p, n, min_spp=64, max_spp=64, seed=1)
+    assert [REJECT_REASONS[c] for c in est.reject_reason] == [REJECT_REASONS[c] for c in code]
+    ok = code == REJECT_OK
+    assert np.array_equal(est.valid, ok)
+    assert np.isnan(est.irradiance[~ok]).all() and np.isnan(est.stderr[~ok]).all() and (est.spp[~ok] == 0).all()
+    assert np.isfinite(est.irradiance[ok]).all() and (est.irradiance[ok] > 0).all() and (est.spp[ok] == 64).all()
+    assert est.paths == 64 * ok.sum()
+    assert est.reject_counts() == {"ok": 3, "occluded": 3, "back_facing": 2, "black": 1, "missed": 2}
+    # valid points are untouched by the rejected ones: same lanes as a run of the valid ones alone
+    alone = estimate_irradiance(scene, p[ok], n[ok], min_spp=64, max_spp=64, seed=1)
+    np.testing.assert_array_equal(alone.irradiance, est.irradiance[ok])
+    np.testing.assert_array_equal(alone.stderr, est.stderr[ok])
+
+
+def test_non_lambertian_query_surface_is_refused():
+    scene = mi.load_dict({"type": "scene", "metal": {"type": "rectangle", "bsdf": {"type": "roughconductor"}}})
+    with pytest.raises(ValueError, match="Lambertian"):
+        estimate_irradiance(scene, np.zeros((1, 3)), np.array([[0, 0, 1.0]]))
+
+
+def test_bad_inputs():
+    scene = room(with_light=False)
+    p, n = np.zeros((2, 3)), np.array([[0, 0, 1.0], [0, 0, 1.0]])
+    with pytest.raises(ValueError, match=r"\[M, 3\]"):
+        estimate_irradiance(scene, p, n[:1])
+    with pytest.raises(ValueError, match="zero length"):
+        estimate_irradiance(scene, p, np.array([[0, 0, 1.0], [0, 0, 0]]))
+    with pytest.raises(ValueError, match="non-finite"):
+        estimate_irradiance(scene, np.array([[0, 0, np.nan], [0, 0, 0]]), n)
+    with pytest.raises(ValueError, match="min_spp"):
+        estimate_irradiance(scene, p, n, min_spp=64, max_spp=32)
+    with pytest.raises(TypeError):
+        estimate_irradiance("scene", p, n)
+    empty = estimate_irradiance(scene, np.zeros((0, 3)), np.zeros((0, 3)))
+    assert empty.irradiance.shape == (0, 3) and empty.paths == 0
+
+
+def test_deterministic_and_seeded():
+    scene = room()
+    p, n = room_points(30, np.random.default_rng(8))
+    kw = dict(target_rel_error=0.05, min_spp=32, max_spp=256)
+    a = estimate_irradiance(scene, p, n, seed=21, **kw)
+    b = estimate_irradiance(scene, p, n, seed=21, **kw)
+    c = estimate_irradiance(scene, p, n, seed=22, **kw)
+    for f in ("irradiance", "stderr", "spp", "reject_reason"):
+        np.testing.assert_array_equal(getattr(a, f), getattr(b, f))
+    assert not np.array_equal(a.irradiance, c.irradiance)
+
+
+def test_kernels_are_reused_across_rounds_and_calls():
+    scene = room()
+    p, n = room_points(50, np.random.default_rng(9))
+    estimate_irradiance(scene, p, n, target_rel_error=0.05, min_spp=32, max_spp=256, seed=1)
+    dr.set_flag(dr.JitFlag.KernelHistory, True)
+    try:
+        dr.kernel_history_clear()
+        estimate_irradiance(scene, p[:37], n[:37], target_rel_error=0.03, min_spp=32, max_spp=512, seed=5)
+        jit = [k for k in dr.kernel_history() if k["type"] == dr.KernelType.JIT]
+    finally:
+        dr.set_flag(dr.JitFlag.KernelHistory, False)
+    assert jit and all(k["cache_hit"] for k in jit), [(k["size"], k["cache_hit"]) for k in jit]
