@@ -58,6 +58,8 @@ def _add_generate_args(p: argparse.ArgumentParser, with_preset: bool) -> None:
     p.add_argument("--dask-address", default=None, metavar="tcp://HOST:PORT",
                    help="with --executor dask: use the running Dask scheduler at this address (its "
                         "workers must see DIR; --workers is then unused) instead of a local cluster")
+    p.add_argument("--no-references", action="store_true",
+                   help="skip the Mitsuba ground truth (ground_truth.parquet) of the query points")
     p.add_argument("--overwrite", action="store_true",
                    help="regenerate every scene, replacing a gi-bench dataset of another preset or "
                         "seed in DIR (other files are never replaced)")
@@ -111,6 +113,7 @@ def _generate_config(args: argparse.Namespace, **overrides):
         "overwrite": getattr(args, "overwrite", False),
         "executor": args.executor,
         "dask_address": args.dask_address,
+        "references": not getattr(args, "no_references", False),
     }
     fields.update(overrides)
     return GenerateConfig(**fields)

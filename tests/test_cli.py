@@ -89,7 +89,8 @@ def test_bad_input_is_one_line_exit_2_and_writes_nothing(case, tmp_path, a_file)
     assert a_file.read_text() == "x"
 
 
-COLUMNS = ["scene", "split", "rooms", "triangles", "lights", "scene points", "queries", "time (s)"]
+COLUMNS = ["scene", "split", "rooms", "triangles", "lights", "scene points", "queries", "dropped", "ref spp",
+           "ref err p95", "time (s)"]
 
 
 def _table(stdout: str) -> tuple[list[str], list[list[str]], list[str]]:
@@ -118,9 +119,13 @@ def test_demo_prints_the_summary_table_and_resumes(tmp_path):
     times = RunLog.load(out / "run.json").scene_times()
     for row in body:
         meta = SceneMeta.load(out / "scenes" / row[0] / "meta.json")
+        ref = meta.references
         assert row[1:7] == [meta.split, str(meta.rooms), str(meta.triangles), str(meta.num_lights),
-                            str(meta.scene_points.count), str(meta.queries.count)]
-        assert float(row[7]) == pytest.approx(times[row[0]], abs=0.006)
+                            str(meta.scene_points.count), str(ref["queries_kept"])]
+        assert ref["queries_kept"] + sum(ref["dropped"].values()) == meta.queries.count
+        assert row[7:10] == [str(sum(ref["dropped"].values())), f"{ref['spp_median']:.0f}",
+                             f"{100 * ref['rel_error_p95']:.2f}%"]
+        assert float(row[10]) == pytest.approx(times[row[0]], abs=0.006)
     # the total row sums the columns (total has no split cell)
     assert int(total[2]) == sum(int(row[3]) for row in body)
     assert int(total[5]) == sum(int(row[6]) for row in body)

@@ -55,6 +55,7 @@ from gi_bench.dataset.atomic import (
 )
 from gi_bench.dataset.executors import EXECUTORS, check_dask_address, make_executor, parent_alive
 from gi_bench.dataset.layout import (
+    GROUND_TRUTH_NAME,
     LOCK_NAME,
     MANIFEST_NAME,
     META_NAME,
@@ -98,6 +99,7 @@ class GenerateConfig:
     overwrite: bool = False
     executor: str = "local"
     dask_address: str | None = None  # tcp://HOST:PORT of a running scheduler (executor "dask")
+    references: bool = True  # render Mitsuba ground truth for the query points (--no-references: skip)
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "out", Path(self.out))
@@ -165,7 +167,7 @@ def plan_scenes(config: GenerateConfig) -> tuple[Any, list[PlannedScene]]:
     return preset, [PlannedScene(s, i, scene_id(s, i)) for s, i in pairs]
 
 
-def dataset_identity(preset, seed: int) -> dict:
+def dataset_identity(preset, seed: int, references: bool = True) -> dict:
     """What must agree between a dataset folder and a run that resumes into it."""
     return {
         "format_version": FORMAT_VERSION,
@@ -173,6 +175,7 @@ def dataset_identity(preset, seed: int) -> dict:
         "preset": preset.name,
         "preset_config": plain(preset.to_dict()),
         "seed": int(seed),
+        "ground_truth": "included" if references else "none",
     }
 
 
@@ -186,10 +189,11 @@ class SceneResult:
     index: int
     meta: SceneMeta
     wall_s: float
+    reference_timing: dict | None = None  # seconds, paths, paths/s of the references (run.json only)
 
 
 def scene_meta_from(scene, preset, seed: int, split: str, index: int, scene_points, queries,
-                    files: dict[str, FileRecord]) -> SceneMeta:
+                    files: dict[str, FileRecord], references: dict | None = None) -> SceneMeta:
     """The content statistics of one generated scene."""
     import numpy as np
 
@@ -237,7 +241,29 @@ def scene_meta_from(scene, preset, seed: int, split: str, index: int, scene_poin
         queries=stats(queries),
         room_lights=room_lights,
         files=files,
+        references=references,
     )
+
+
+def _references(scene, preset, seed: int, index: int, queries):
+    """Mitsuba ground truth of the query points, with the preset's reference settings."""
+    from gi_bench.generators.indoor import scene_seed_sequence
+    from gi_bench.render.ground_truth import ReferenceSettings, query_ground_truth
+
+    render_seed = int(scene_seed_sequence(preset.name, seed, index, "references").generate_state(1)[0])
+    settings = ReferenceSettings(target_rel_error=preset.reference_target_rel_error,
+                                 min_spp=preset.reference_min_spp, max_spp=preset.reference_max_spp,
+                                 seed=render_seed)
+    return query_ground_truth(scene, queries, settings)
+
+
+def _reference_meta(gt) -> dict:
+    """Reference statistics for meta.json: content only (timings go to run.json). The
+    renderer is named (variant, versions, device kind) but not the host's paths."""
+    stats = {k: v for k, v in gt.stats.items() if k not in ("timing", "backend")}
+    backend = gt.stats.get("backend", {})
+    stats["renderer"] = {k: backend.get(k) for k in ("variant", "mitsuba_version", "drjit_version", "device")}
+    return plain(stats)
 
 
 def generate_scene_task(config: GenerateConfig, split: str, index: int) -> SceneResult:
@@ -246,7 +272,9 @@ def generate_scene_task(config: GenerateConfig, split: str, index: int) -> Scene
     Takes only picklable arguments and depends on nothing but them, so any executor
     (local processes, Dask) can run it anywhere the dataset folder is visible.
     """
-    from gi_bench.dataset.io import write_queries, write_scene_points
+    import numpy as np
+
+    from gi_bench.dataset.io import write_ground_truth, write_queries, write_scene_points
     from gi_bench.generators.indoor import generate_scene, scene_rng
     from gi_bench.generators.presets import get_preset
     from gi_bench.points import sample_query_points, sample_scene_points
@@ -261,6 +289,12 @@ def generate_scene_task(config: GenerateConfig, split: str, index: int) -> Scene
     scene = generate_scene(preset, seed, index)
     scene_points = sample_scene_points(scene, preset.scene_points, scene_rng(preset.name, seed, index, "scene_points"))
     queries = sample_query_points(scene, preset.query_points, scene_rng(preset.name, seed, index, "query_points"))
+    query_id = np.arange(len(queries.values), dtype=np.uint32)
+    gt = None
+    if config.references:
+        gt = _references(scene, preset, seed, index, queries.values)
+        # queries the probe check rejects are dropped from both files (their ids stay unused)
+        query_id = query_id[gt.keep]
     provenance = {
         "gi_bench_version": __version__,
         "format_version": FORMAT_VERSION,
@@ -276,13 +310,15 @@ def generate_scene_task(config: GenerateConfig, split: str, index: int) -> Scene
     try:
         write_usd(scene, tmp / SCENE_USD_NAME, provenance)
         write_scene_points(tmp / SCENE_POINTS_NAME, scene_points.values)
-        write_queries(tmp / QUERIES_NAME, queries.values)
-        files = {
-            name: FileRecord(sha256=sha256_file(tmp / name), bytes=(tmp / name).stat().st_size)
-            for name in SCENE_FILES
-            if name != META_NAME
-        }
-        meta = scene_meta_from(scene, preset, seed, split, index, scene_points, queries, files)
+        write_queries(tmp / QUERIES_NAME, queries.values[query_id], query_id)
+        names = [name for name in SCENE_FILES if name != META_NAME]
+        if gt is not None:
+            write_ground_truth(tmp / GROUND_TRUTH_NAME, query_id, gt.irradiance, gt.stderr, gt.spp)
+            names.append(GROUND_TRUTH_NAME)
+        files = {name: FileRecord(sha256=sha256_file(tmp / name), bytes=(tmp / name).stat().st_size)
+                 for name in names}
+        meta = scene_meta_from(scene, preset, seed, split, index, scene_points, queries, files,
+                               references=None if gt is None else _reference_meta(gt))
         (tmp / META_NAME).write_text(meta.to_json(), encoding="utf-8")
         if not parent_alive():
             raise GiBenchError("the process that started this worker has gone; not committing the scene")
@@ -301,7 +337,8 @@ def generate_scene_task(config: GenerateConfig, split: str, index: int) -> Scene
     except BaseException:
         discard(tmp)
         raise
-    return SceneResult(sid, split, int(index), meta, time.perf_counter() - t0)
+    return SceneResult(sid, split, int(index), meta, time.perf_counter() - t0,
+                       reference_timing=None if gt is None else gt.stats.get("timing"))
 
 
 def _check_same_scene(final: Path, tmp: Path, meta: SceneMeta) -> None:
@@ -345,6 +382,7 @@ def _scene_state(layout: DatasetLayout, sid: str, identity: dict) -> tuple[Scene
         "gi_bench_version": meta.gi_bench_version,
         "preset": meta.preset,
         "seed": meta.seed,
+        "ground_truth": "none" if meta.references is None else "included",
     }
     diffs = [f"{k} {mine[k]!r} (this run: {identity[k]!r})" for k in mine if mine[k] != identity[k]]
     if diffs:
@@ -391,6 +429,7 @@ def inspect_existing(layout: DatasetLayout, identity: dict, plan: list[PlannedSc
                 "preset": manifest.preset,
                 "preset_config": plain(manifest.preset_config),
                 "seed": manifest.seed,
+                "ground_truth": manifest.ground_truth,
             }
             for key, value in theirs.items():
                 if value != identity[key]:
@@ -509,6 +548,9 @@ class SceneRow:
     scene_points: int
     queries: int
     time_s: float | None  # from run.json: the wall time of the run that generated it
+    dropped: int | None = None  # queries the reference's probe check dropped (None: no references)
+    spp_median: float | None = None  # reference samples per query point
+    rel_error_p95: float | None = None  # 95th percentile of the references' relative standard error
 
 
 @dataclass
@@ -526,23 +568,37 @@ class GenerateReport:
                 f"{self.generated} generated, {self.skipped} already complete, {self.wall_s:.1f} s")
 
     def table(self) -> str:
-        """A text table: scene, split, rooms, triangles, lights, scene points, queries, time (s)."""
-        header = ["scene", "split", "rooms", "triangles", "lights", "scene points", "queries", "time (s)"]
+        """A text table: scene, split, rooms, triangles, lights, scene points, queries, and, with
+        references, queries dropped by the probe check, median samples per query and the 95th
+        percentile of the references' relative standard error; then the time (s)."""
+        refs = any(r.spp_median is not None for r in self.rows)
+        header = ["scene", "split", "rooms", "triangles", "lights", "scene points", "queries"]
+        header += ["dropped", "ref spp", "ref err p95"] if refs else []
+        header += ["time (s)"]
 
         def fmt_time(t: float | None) -> str:
             return "-" if t is None else f"{t:.2f}"
 
+        def ref_cells(r: SceneRow) -> list[str]:
+            if not refs:
+                return []
+            if r.spp_median is None:
+                return ["-", "-", "-"]
+            return [str(r.dropped), f"{r.spp_median:.0f}", f"{100 * r.rel_error_p95:.2f}%"]
+
         body = [
             [r.scene_id, r.split, str(r.rooms), str(r.triangles), str(r.lights), str(r.scene_points),
-             str(r.queries), fmt_time(r.time_s)]
+             str(r.queries), *ref_cells(r), fmt_time(r.time_s)]
             for r in self.rows
         ]
         times = [r.time_s for r in self.rows if r.time_s is not None]
         total = [
             "total", "", *(str(sum(getattr(r, k) for r in self.rows))
                            for k in ("rooms", "triangles", "lights", "scene_points", "queries")),
-            fmt_time(sum(times) if times else None),
         ]
+        if refs:
+            total += [str(sum(r.dropped or 0 for r in self.rows)), "", ""]
+        total += [fmt_time(sum(times) if times else None)]
         grid = [header, *body, total]
         widths = [max(len(row[c]) for row in grid) for c in range(len(header))]
 
@@ -554,6 +610,14 @@ class GenerateReport:
         return "\n".join([line(header), rule, *(line(r) for r in body), rule, line(total)])
 
 
+def _reference_columns(meta: SceneMeta) -> dict:
+    ref = meta.references
+    if ref is None:
+        return {}
+    return {"dropped": int(sum(ref.get("dropped", {}).values())), "spp_median": ref.get("spp_median"),
+            "rel_error_p95": ref.get("rel_error_p95")}
+
+
 # --- the dataset -------------------------------------------------------------------------------
 
 
@@ -561,7 +625,7 @@ def _utc_now() -> str:
     return datetime.now(UTC).strftime("%Y-%m-%dT%H:%M:%S.%fZ")
 
 
-def _build_manifest(layout: DatasetLayout, preset, seed: int, plan: list[PlannedScene],
+def _build_manifest(layout: DatasetLayout, preset, seed: int, references: bool, plan: list[PlannedScene],
                     metas: dict[str, SceneMeta]) -> Manifest:
     splits: dict[str, list[str]] = {}
     files: dict[str, str] = {}
@@ -582,6 +646,7 @@ def _build_manifest(layout: DatasetLayout, preset, seed: int, plan: list[Planned
         num_scenes=len(plan),
         splits=splits,
         files=dict(sorted(files.items())),
+        ground_truth="included" if references else "none",
     )
 
 
@@ -626,7 +691,7 @@ def generate_dataset(config: GenerateConfig, progress: Progress | None = None) -
     problem = check_writable_location(layout.root)
     if problem:
         raise UsageError(problem)
-    identity = dataset_identity(preset, config.seed)
+    identity = dataset_identity(preset, config.seed, config.references)
     state = inspect_existing(layout, identity, plan)
     if state.differences and not config.overwrite:
         _refuse_differences(layout.root, state.differences)
@@ -680,7 +745,8 @@ def generate_dataset(config: GenerateConfig, progress: Progress | None = None) -
                 tasks = [(task_config, p.split, p.index) for p in todo]
                 for _, result in executor.map_unordered(generate_scene_task, tasks):
                     metas[result.scene_id] = result.meta
-                    record.scenes[result.scene_id] = SceneRun("generated", round(result.wall_s, 4))
+                    record.scenes[result.scene_id] = SceneRun("generated", round(result.wall_s, 4),
+                                                             references=result.reference_timing)
                     done += 1
                     progress.scene_done(result.scene_id, "generated", result.wall_s, done, len(plan))
                     run_log.write(force=False)
@@ -688,7 +754,7 @@ def generate_dataset(config: GenerateConfig, progress: Progress | None = None) -
             for leftover in layout.scratch_entries():
                 discard(leftover)
 
-            manifest = _build_manifest(layout, preset, config.seed, plan, metas)
+            manifest = _build_manifest(layout, preset, config.seed, config.references, plan, metas)
             atomic_write_text(layout.manifest_path, manifest.to_json())
             wall = time.perf_counter() - t0
             record.status, record.finished_utc, record.wall_s = "completed", _utc_now(), round(wall, 4)
@@ -709,8 +775,9 @@ def generate_dataset(config: GenerateConfig, progress: Progress | None = None) -
         SceneRow(
             scene_id=p.scene_id, split=p.split, rooms=metas[p.scene_id].rooms,
             triangles=metas[p.scene_id].triangles, lights=metas[p.scene_id].num_lights,
-            scene_points=metas[p.scene_id].scene_points.count, queries=metas[p.scene_id].queries.count,
-            time_s=times.get(p.scene_id),
+            scene_points=metas[p.scene_id].scene_points.count,
+            queries=(metas[p.scene_id].references or {}).get("queries_kept", metas[p.scene_id].queries.count),
+            time_s=times.get(p.scene_id), **_reference_columns(metas[p.scene_id]),
         )
         for p in plan
     ]

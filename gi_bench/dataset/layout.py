@@ -34,6 +34,7 @@ SCENE_USD_NAME = "scene.usdc"
 SCENE_POINTS_NAME = "scene_points.parquet"
 QUERIES_NAME = "queries.parquet"
 META_NAME = "meta.json"
+GROUND_TRUTH_NAME = "ground_truth.parquet"  # present when references were rendered (and not withheld)
 # Every file of a complete scene folder, in a fixed order.
 SCENE_FILES: tuple[str, ...] = (SCENE_USD_NAME, SCENE_POINTS_NAME, QUERIES_NAME, META_NAME)
 

@@ -25,6 +25,7 @@ from pathlib import Path
 from typing import Any
 
 from gi_bench.dataset.layout import (
+    GROUND_TRUTH_NAME,
     META_NAME,
     SCENE_FILES,
     SCENES_DIR_NAME,
@@ -40,6 +41,7 @@ MANIFEST_KIND = "gi-bench-dataset"
 RUN_LOG_KIND = "gi-bench-run-log"
 RUN_LOG_VERSION = "1"
 SPLIT_NAMES: tuple[str, ...] = ("train", "val", "test")
+GROUND_TRUTH_STATES: tuple[str, ...] = ("included", "none", "withheld")
 _HEX64 = re.compile(r"^[0-9a-f]{64}$")
 
 
@@ -85,6 +87,9 @@ class Manifest:
     splits: dict[str, list[str]]
     files: dict[str, str]  # POSIX path relative to the dataset root -> sha256 hex
     kind: str = MANIFEST_KIND
+    # "included": every scene has ground_truth.parquet; "none": made with --no-references;
+    # "withheld": references were rendered but `gi-bench publish` left them out
+    ground_truth: str = "none"
 
     def to_json(self) -> str:
         return canonical_json(plain(dataclasses.asdict(self)))
@@ -92,7 +97,7 @@ class Manifest:
     @classmethod
     def from_json(cls, text: str, source: str = "manifest.json") -> Manifest:
         data = _load_object(text, "gi-bench manifest", source)
-        return _take(cls, data, "gi-bench manifest", source, defaults={"kind": None})
+        return _take(cls, data, "gi-bench manifest", source, defaults={"kind": None, "ground_truth": "none"})
 
     @classmethod
     def load(cls, path: str | Path) -> Manifest:
@@ -165,7 +170,10 @@ class Manifest:
                 problems.append(f"file path {rel!r} is not a relative POSIX path inside the dataset")
             if not isinstance(digest, str) or not _HEX64.match(digest):
                 problems.append(f"sha256 of {rel!r} is not 64 lowercase hex digits: {digest!r}")
-        expected = {DatasetLayout.relative_scene_file(sid, name) for sid in listed for name in SCENE_FILES}
+        if self.ground_truth not in GROUND_TRUTH_STATES:
+            problems.append(f"ground_truth is {self.ground_truth!r}, expected one of {', '.join(GROUND_TRUTH_STATES)}")
+        names = SCENE_FILES + ((GROUND_TRUTH_NAME,) if self.ground_truth == "included" else ())
+        expected = {DatasetLayout.relative_scene_file(sid, name) for sid in listed for name in names}
         for rel in sorted(expected - set(self.files)):
             problems.append(f"no sha256 for {rel}")
         for rel in sorted(set(self.files) - expected):
@@ -242,6 +250,9 @@ class SceneMeta:
     queries: PointStats
     room_lights: list[dict]  # [{"room", "kind", "lights_on", "lights"}]
     files: dict[str, FileRecord]  # every scene file but meta.json itself
+    # reference statistics (queries dropped by the probe check per reason, samples, noise,
+    # settings, renderer); None when made with --no-references. "withheld": True after publish.
+    references: dict | None = None
 
     def to_json(self) -> str:
         return canonical_json(plain(dataclasses.asdict(self)))
@@ -249,7 +260,7 @@ class SceneMeta:
     @classmethod
     def from_json(cls, text: str, source: str = META_NAME) -> SceneMeta:
         data = _load_object(text, "gi-bench scene meta", source)
-        meta = _take(cls, data, "gi-bench scene meta", source)
+        meta = _take(cls, data, "gi-bench scene meta", source, defaults={"references": None})
         try:
             meta.scene_points = PointStats(**meta.scene_points)
             meta.queries = PointStats(**meta.queries)
@@ -290,6 +301,8 @@ class SceneMeta:
                     or stats.on_meshes + stats.on_lights != stats.count):
                 problems.append(f"{label} counts are inconsistent: {stats}")
         expected = set(SCENE_FILES) - {META_NAME}
+        if self.references is not None and not self.references.get("withheld", False):
+            expected.add(GROUND_TRUTH_NAME)
         if set(self.files) != expected:
             problems.append(f"files must describe exactly {', '.join(sorted(expected))}")
         for name, rec in self.files.items():
@@ -306,6 +319,7 @@ class SceneRun:
 
     status: str  # "generated" | "skipped"
     wall_s: float
+    references: dict | None = None  # {"seconds", "paths", "paths_per_s"} of the Mitsuba references
 
 
 @dataclass

@@ -116,6 +116,10 @@ PRESETS: dict[str, Preset] = {
             max_furniture_per_room=5,
             scene_points=2_048,
             query_points=8_192,
+            # CI-sized references: 10 % target noise, at most 256 samples per point
+            reference_target_rel_error=0.10,
+            reference_min_spp=16,
+            reference_max_spp=256,
         ),
         Preset(
             name="small",
@@ -124,6 +128,8 @@ PRESETS: dict[str, Preset] = {
             max_rooms=3,
             scene_points=8_192,
             query_points=65_536,
+            reference_target_rel_error=0.03,
+            reference_max_spp=2048,
         ),
         Preset(
             name="paper",

@@ -21,7 +21,7 @@ distributed = pytest.importorskip("distributed")
 
 from gi_bench.dataset.atomic import sha256_file  # noqa: E402
 from gi_bench.dataset.executors import THREAD_ENV_VARS, DaskExecutor, check_dask_address  # noqa: E402
-from gi_bench.dataset.layout import SCENE_FILES, DatasetLayout  # noqa: E402
+from gi_bench.dataset.layout import GROUND_TRUTH_NAME, SCENE_FILES, DatasetLayout  # noqa: E402
 from gi_bench.dataset.manifest import RunLog  # noqa: E402
 
 N = 6  # tiny: train 0..3, val 1000000, test 1100000
@@ -60,7 +60,7 @@ def assert_same_as_reference(root: Path, reference: Path, ref_hashes: dict[str, 
     assert (root / "manifest.json").read_bytes() == (reference / "manifest.json").read_bytes()
     assert scratch(root) == []
     for sid in DatasetLayout(root).complete_scene_names():
-        assert sorted(p.name for p in (root / "scenes" / sid).iterdir()) == sorted(SCENE_FILES)
+        assert sorted(p.name for p in (root / "scenes" / sid).iterdir()) == sorted(SCENE_FILES + (GROUND_TRUTH_NAME,))
 
 
 @pytest.fixture(scope="module")
@@ -74,7 +74,7 @@ def reference(tmp_path_factory) -> Path:
 @pytest.fixture(scope="module")
 def ref_hashes(reference) -> dict[str, str]:
     hashes = scene_hashes(reference)
-    assert len(hashes) == N * len(SCENE_FILES)
+    assert len(hashes) == N * (len(SCENE_FILES) + 1)  # + ground_truth.parquet
     return hashes
 
 

@@ -23,7 +23,7 @@ from pathlib import Path
 import pytest
 
 from gi_bench.dataset.atomic import DirectoryLock
-from gi_bench.dataset.layout import LOCK_NAME, SCENE_FILES, DatasetLayout
+from gi_bench.dataset.layout import GROUND_TRUTH_NAME, LOCK_NAME, SCENE_FILES, DatasetLayout
 from gi_bench.dataset.manifest import Manifest, RunLog, SceneMeta
 
 REF_SCENES = 6  # tiny: train 0..3, val 1000000, test 1100000
@@ -82,7 +82,7 @@ def test_reference_layout_and_manifest(reference, ref_hashes):
         "train": [f"train_{k:07d}" for k in range(4)], "val": ["val_1000000"], "test": ["test_1100000"],
     }
     assert manifest.files == ref_hashes  # every content file, nothing else
-    assert len(ref_hashes) == REF_SCENES * len(SCENE_FILES)
+    assert len(ref_hashes) == REF_SCENES * (len(SCENE_FILES) + 1)  # + ground_truth.parquet
     assert scratch(reference) == []
     # content files hold no run information; run.json does
     run_keys = {"wall_s", "host", "started_utc", "finished_utc", "workers", "pid", "run_id", "time", "date"}
@@ -217,7 +217,8 @@ def test_sigkill_loses_nothing_complete(tmp_path, reference, ref_hashes):
         # every folder with a final name is complete and identical to the uninterrupted run
         assert _complete(root), "no scene completed before the kill"
         for sid in _complete(root):
-            assert sorted(p.name for p in (root / "scenes" / sid).iterdir()) == sorted(SCENE_FILES), sid
+            names = sorted(p.name for p in (root / "scenes" / sid).iterdir())
+            assert names == sorted(SCENE_FILES + (GROUND_TRUTH_NAME,)), sid
         hashes = scene_hashes(root)
         assert all(ref_hashes[k] == v for k, v in hashes.items())
         if (root / "manifest.json").exists():  # only a finished run leaves a manifest
