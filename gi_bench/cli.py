@@ -89,6 +89,15 @@ def build_parser() -> argparse.ArgumentParser:
     _add_generate_args(demo, with_preset=False)
     demo.set_defaults(func=cmd_demo)
 
+    publish = sub.add_parser(
+        "publish", help="copy a dataset without its ground truth (for hidden test splits)",
+        description="Copy the dataset DIR to PUBLIC without any ground_truth.parquet; the copy's "
+                    "manifest says the ground truth is withheld. DIR is checked in full first.",
+    )
+    publish.add_argument("dataset", metavar="DIR", help="a dataset written by gi-bench generate")
+    publish.add_argument("--out", required=True, metavar="PUBLIC", help="new folder for the public copy")
+    publish.set_defaults(func=cmd_publish)
+
     inspect = sub.add_parser(
         "inspect", help="read any USD scene into gi-bench's canonical frame and summarise it",
         description="Read SCENE (any UsdGeom/UsdPreviewSurface/UsdLux stage, any up axis and units) "
@@ -134,6 +143,15 @@ def cmd_demo(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_publish(args: argparse.Namespace) -> int:
+    from gi_bench.dataset.publish import publish_dataset
+
+    report = publish_dataset(args.dataset, args.out)
+    print(f"published {report.scenes} scenes to {str(report.out)!r}: {report.withheld_files} ground-truth "
+          f"files withheld (manifest ground_truth: {report.state})")
+    return 0
+
+
 def cmd_inspect(args: argparse.Namespace) -> int:
     import warnings
 
@@ -171,7 +189,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
     if args.command is None:
-        parser.error("no command given (choose generate, demo or inspect)")
+        parser.error("no command given (choose generate, demo, publish or inspect)")
     try:
         return args.func(args)
     except GiBenchError as exc:
