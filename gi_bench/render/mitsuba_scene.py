@@ -23,7 +23,9 @@ see shared/MITSUBA-NOTES.md):
 - **emissive**: meshes whose material emits are grouped by identical emitted radiance; each
   group is one mesh with an ``area`` emitter of that radiance and the shared diffuse (or
   principled, for glossy emissive materials) BSDF: emissive surfaces also reflect.
-- **lights** (UsdLux): rect -> ``rectangle`` (Mitsuba's local [-1, 1]² in XY with normal +Z)
+- **lights** (UsdLux) become triangle meshes (`light_mesh`: analytic shapes would bake their
+  transform into the kernel and recompile it for every scene); the text below describes the
+  frames they follow. rect -> ``rectangle`` (Mitsuba's local [-1, 1]² in XY with normal +Z)
   scaled to width × height and turned 180° about local X so that the emitting side faces the
   light's local −Z; disk -> ``disk`` likewise; sphere -> ``sphere`` of ``radius``, emitting
   outward. Each gets an ``area`` emitter of radiance `Light.radiance()` and one shared black
@@ -308,6 +310,52 @@ def _rgb(value: np.ndarray) -> dict:
     return {"type": "rgb", "value": [float(x) for x in np.asarray(value, np.float64).reshape(3)]}
 
 
+LIGHT_SEGMENTS = 64  # polygon sides of a disk light's mesh; sphere lights use 32 × 16
+
+
+def light_mesh(light: Light) -> tuple[np.ndarray, np.ndarray]:
+    """World-space triangles (vertices [V, 3], faces [F, 3]) of a rect, disk or sphere light.
+
+    Lights become triangle meshes rather than Mitsuba's analytic `rectangle`/`disk`/`sphere`
+    shapes because those bake their transform into the compiled kernel: every new light
+    position or size would recompile the path tracer, while mesh data are buffers. The faces
+    wind counter-clockwise seen from the emitting side (local −Z for rect and disk, outward
+    for spheres); disk and sphere meshes are scaled so their area equals `light.area()`
+    exactly, so the emitted power is the analytic light's.
+    """
+    m = np.asarray(light.transform, np.float64)
+    if light.kind == "rect":
+        w, h = light.width / 2.0, light.height / 2.0
+        local = np.array([[-w, -h, 0.0], [w, -h, 0.0], [w, h, 0.0], [-w, h, 0.0]])
+        faces = np.array([[0, 2, 1], [0, 3, 2]])  # CCW seen from −Z
+    elif light.kind == "disk":
+        n = LIGHT_SEGMENTS
+        r = light.radius * np.sqrt(2.0 * np.pi / (n * np.sin(2.0 * np.pi / n)))  # polygon area = πr²
+        a = np.linspace(0.0, 2.0 * np.pi, n, endpoint=False)
+        local = np.concatenate([[[0.0, 0.0, 0.0]], np.stack([r * np.cos(a), r * np.sin(a), np.zeros(n)], 1)])
+        i = np.arange(n)
+        faces = np.stack([np.zeros(n, int), 1 + (i + 1) % n, 1 + i], 1)  # CCW seen from −Z
+    else:  # sphere
+        seg, stacks = 32, 16
+        theta = np.linspace(0.0, np.pi, stacks + 1)
+        phi = np.linspace(0.0, 2.0 * np.pi, seg, endpoint=False)
+        tt, pp = np.meshgrid(theta, phi, indexing="ij")
+        unit = np.stack([np.sin(tt) * np.cos(pp), np.sin(tt) * np.sin(pp), np.cos(tt)], -1).reshape(-1, 3)
+        idx = np.arange((stacks + 1) * seg).reshape(stacks + 1, seg)
+        nxt = np.roll(idx, -1, axis=1)
+        quads = [idx[:-1].ravel(), idx[1:].ravel(), nxt[1:].ravel(), nxt[:-1].ravel()]
+        faces = np.concatenate([np.stack([quads[0], quads[1], quads[2]], 1),
+                                np.stack([quads[0], quads[2], quads[3]], 1)])
+        tri = unit[faces]
+        area = 0.5 * np.linalg.norm(np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]), axis=1)
+        faces = faces[area > 1e-12]
+        tri = unit[faces]
+        unit_area = 0.5 * np.linalg.norm(np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]), axis=1).sum()
+        local = unit * light.radius * np.sqrt(4.0 * np.pi / unit_area)
+    world = local @ m[:3, :3].T + m[:3, 3]
+    return world, faces
+
+
 def _light_to_world(mi: Any, light: Light, log: list[str]) -> Any:
     """Local-to-world of a light's Mitsuba shape (see the module docstring)."""
     m = np.asarray(light.transform, np.float64)
@@ -419,13 +467,14 @@ def to_mitsuba(scene: Scene, allow_dark: bool = False, vertex_normals: bool = Fa
             black = mi.load_dict({"type": "diffuse", "reflectance": _rgb(np.zeros(3))})
             bsdfs["light_black"] = black
         radiance = np.maximum(radiance, 0.0)
-        shape_type = {"rect": "rectangle", "disk": "disk", "sphere": "sphere"}[light.kind]
         name = f"light_{index}_{_safe_id(light.name)}"
-        desc: dict[str, Any] = {"type": shape_type, "to_world": _light_to_world(mi, light, log), "bsdf": black}
+        _light_to_world(mi, light, log)  # warns about non-rigid transforms
+        vertices, faces = light_mesh(light)
+        emitter = None
         if float(radiance.max()) > 0.0:
-            desc["emitter"] = {"type": "area", "radiance": _rgb(radiance)}
+            emitter = mi.load_dict({"type": "area", "radiance": _rgb(radiance)})
             light_emitters += 1
-        shape = mi.load_dict(desc)
+        shape = _build_mesh(mi, name, vertices, faces, None, {}, black, emitter)
         shape.set_id(name)
         groups.append(ShapeGroup(name=name, kind="light", shape=shape, emission=radiance, light=index))
 

@@ -237,12 +237,13 @@ def test_sphere_light_emits_outward_only():
     for direction in ((0, 0, 1), (1, 0, 0), (0, -1, 0)):
         origin = np.array([0.0, 0.0, 1.5]) - 1.0 * np.asarray(direction)
         ray, si = _cast(ms, origin, direction)
-        assert abs(float(si.t[0]) - 0.8) < 1e-4
+        # the light is a triangle mesh with the analytic sphere's area: its surface is within 1 % of r
+        assert abs(float(si.t[0]) - 0.8) < 0.01 * 0.2
         np.testing.assert_allclose(_emitted(ms, si), light.radiance(), rtol=1e-5)
         bsdf = si.bsdf(ray)
         assert float(np.abs(bsdf.eval(mi.BSDFContext(), si, mi.Vector3f(0, 0, 1)).numpy()).max()) == 0.0
     _, inner = _cast(ms, (0.0, 0.0, 1.5), (1, 0, 0))  # from the centre: the inside is black
-    assert abs(float(inner.t[0]) - 0.2) < 1e-4
+    assert abs(float(inner.t[0]) - 0.2) < 0.01 * 0.2
     assert float(_emitted(ms, inner).max()) == 0.0
 
 
