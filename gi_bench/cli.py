@@ -107,7 +107,49 @@ def build_parser() -> argparse.ArgumentParser:
     inspect.add_argument("scene", metavar="SCENE", help="a .usd/.usda/.usdc/.usdz file")
     inspect.add_argument("--validate", action="store_true", help="also run every pxr.UsdValidation validator")
     inspect.set_defaults(func=cmd_inspect)
+
+    render = sub.add_parser(
+        "render", help="render query-point ground truth of any USD scene into one scene folder",
+        description="Read SCENE (any USD stage; converted to Z up, metres), sample scene points and query "
+                    "points (or take the queries from a Parquet file), render their Mitsuba ground truth and "
+                    "write one scene folder into DIR: scene.usdc, scene_points.parquet, queries.parquet, "
+                    "ground_truth.parquet, meta.json (and run.json with timings). DIR appears complete or "
+                    "not at all.",
+    )
+    render.add_argument("scene", metavar="SCENE", help="a .usd/.usda/.usdc/.usdz file")
+    render.add_argument("--out", required=True, metavar="DIR", help="scene folder to create (must be new or empty)")
+    which = render.add_mutually_exclusive_group()
+    which.add_argument("--num-queries", type=_count(1, "--num-queries"), default=None, metavar="N",
+                       help="query points to sample on the scene's Lambertian surfaces (default: 65536)")
+    which.add_argument("--queries", default=None, metavar="FILE.parquet",
+                       help="take the query points from this Parquet file: x y z nx ny nz in the canonical frame, "
+                            "optional albedo_r albedo_g albedo_b (else read from the scene) and query_id")
+    render.add_argument("--scene-points", type=_count(1, "--scene-points"), default=20000, metavar="N",
+                        help="scene points to sample (default: 20000)")
+    render.add_argument("--target-rel-error", type=_fraction, default=0.02, metavar="E",
+                        help="stop sampling a query at this relative standard error (default: 0.02)")
+    render.add_argument("--min-spp", type=_count(2, "--min-spp"), default=32, metavar="N",
+                        help="samples per query at least (default: 32)")
+    render.add_argument("--max-spp", type=_count(2, "--max-spp"), default=4096, metavar="N",
+                        help="samples per query at most (default: 4096)")
+    render.add_argument("--seed", type=_count(0, "--seed"), default=0, metavar="S",
+                        help="seed of the point samples and the renderer (default: 0)")
+    render.add_argument("--allow-dark", action="store_true",
+                        help="accept a scene without emitters (its ground truth is then all zero)")
+    render.add_argument("--overwrite", action="store_true",
+                        help="replace DIR when it holds an earlier gi-bench render (nothing else is replaced)")
+    render.set_defaults(func=cmd_render)
     return parser
+
+
+def _fraction(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
+    if not 0.0 < value < 1.0:
+        raise argparse.ArgumentTypeError(f"must be in (0, 1), got {text}")
+    return value
 
 
 def _generate_config(args: argparse.Namespace, **overrides):
@@ -185,11 +227,24 @@ def cmd_inspect(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_render(args: argparse.Namespace) -> int:
+    from gi_bench.render.render_usd import RenderConfig, render_usd
+
+    config = RenderConfig(
+        scene=args.scene, out=args.out, num_queries=args.num_queries, queries_file=args.queries,
+        scene_points=args.scene_points, target_rel_error=args.target_rel_error, min_spp=args.min_spp,
+        max_spp=args.max_spp, seed=args.seed, allow_dark=args.allow_dark, overwrite=args.overwrite,
+    )
+    report = render_usd(config)
+    print(report.summary_line())
+    return 0
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
     if args.command is None:
-        parser.error("no command given (choose generate, demo, publish or inspect)")
+        parser.error("no command given (choose generate, demo, render, publish or inspect)")
     try:
         return args.func(args)
     except GiBenchError as exc:

@@ -19,8 +19,9 @@ point during the probe check; they are deterministic.
 
 This holds only where the BSDF at the point is Lambertian (reflection lobe exactly
 ``DiffuseReflection``): a glossy, specular, transmissive or null lobe would add light that is
-not ``ρ/π·E``, so such points raise `ValueError` (the scene converter must give query surfaces
-a ``diffuse`` BSDF). ``E`` is measured about the shading normal, which the probe check
+not ``ρ/π·E``, so such points are rejected with reason ``glossy`` (5), never estimated
+wrongly. (Irradiance on glossy surfaces needs an estimator that does not go through the
+surface's BSDF; not implemented yet.) ``E`` is measured about the shading normal, which the probe check
 requires to agree with the query normal (flat-shaded meshes give exactly the geometric one).
 
 Lanes are point-major (lane = point · spp + sample); the ``independent`` sampler is seeded
@@ -88,8 +89,8 @@ import numpy as np
 
 from gi_bench.render.backend import load_mitsuba
 
-REJECT_REASONS: tuple[str, ...] = ("ok", "occluded", "back_facing", "black", "missed")
-REJECT_OK, REJECT_OCCLUDED, REJECT_BACK_FACING, REJECT_BLACK, REJECT_MISSED = range(5)
+REJECT_REASONS: tuple[str, ...] = ("ok", "occluded", "back_facing", "black", "missed", "glossy")
+REJECT_OK, REJECT_OCCLUDED, REJECT_BACK_FACING, REJECT_BLACK, REJECT_MISSED, REJECT_GLOSSY = range(6)
 
 PROBE_OFFSET = 1e-3  # m: probe origin above the point (1e-6..4e-3 worked, MITSUBA-NOTES)
 PROBE_TOLERANCE = 0.5e-3  # m: accepted |t - PROBE_OFFSET| of the probe's hit
@@ -293,12 +294,8 @@ def estimate_irradiance(mi_scene, points: np.ndarray, normals: np.ndarray, *, ta
     for start in range(0, m, batch_lanes):
         sl = slice(start, min(m, start + batch_lanes))
         reason[sl], le[sl], rho[sl], lambertian[sl] = tracer.probe(p[sl], n[sl])
+    reason[(reason == REJECT_OK) & ~lambertian] = REJECT_GLOSSY
     valid = reason == REJECT_OK
-    glossy = valid & ~lambertian
-    if glossy.any():
-        raise ValueError(f"{int(glossy.sum())} query points lie on surfaces whose BSDF is not purely Lambertian "
-                         f"(first at index {int(np.flatnonzero(glossy)[0])}); E = π(Lo − Le)/ρ needs a 'diffuse' "
-                         "BSDF at query points")
 
     s1 = np.zeros((m, 3))  # Σx per channel
     s2 = np.zeros((m, 3))  # Σx² per channel

@@ -319,17 +319,20 @@ def test_probe_check_reason_codes():
     assert np.isnan(est.irradiance[~ok]).all() and np.isnan(est.stderr[~ok]).all() and (est.spp[~ok] == 0).all()
     assert np.isfinite(est.irradiance[ok]).all() and (est.irradiance[ok] > 0).all() and (est.spp[ok] == 64).all()
     assert est.paths == 64 * ok.sum()
-    assert est.reject_counts() == {"ok": 3, "occluded": 3, "back_facing": 2, "black": 1, "missed": 2}
+    assert est.reject_counts() == {"ok": 3, "occluded": 3, "back_facing": 2, "black": 1, "missed": 2, "glossy": 0}
     # valid points are untouched by the rejected ones: same lanes as a run of the valid ones alone
     alone = estimate_irradiance(scene, p[ok], n[ok], min_spp=64, max_spp=64, seed=1)
     np.testing.assert_array_equal(alone.irradiance, est.irradiance[ok])
     np.testing.assert_array_equal(alone.stderr, est.stderr[ok])
 
 
-def test_non_lambertian_query_surface_is_refused():
-    scene = mi.load_dict({"type": "scene", "metal": {"type": "rectangle", "bsdf": {"type": "roughconductor"}}})
-    with pytest.raises(ValueError, match="Lambertian"):
-        estimate_irradiance(scene, np.zeros((1, 3)), np.array([[0, 0, 1.0]]))
+def test_non_lambertian_query_surface_is_rejected_not_estimated():
+    scene = mi.load_dict({"type": "scene", "metal": {"type": "rectangle", "bsdf": {"type": "roughconductor"}},
+                          "light": {"type": "rectangle", "emitter": {"type": "area"},
+                                    "to_world": mi.ScalarTransform4f().translate([0, 0, 2]).rotate([1, 0, 0], 180)}})
+    est = estimate_irradiance(scene, np.zeros((1, 3)), np.array([[0, 0, 1.0]]), min_spp=8, max_spp=8)
+    assert not est.valid[0] and REJECT_REASONS[est.reject_reason[0]] == "glossy"
+    assert np.isnan(est.irradiance[0]).all() and est.spp[0] == 0
 
 
 def test_bad_inputs():

@@ -1,0 +1,423 @@
+"""`gi-bench render SCENE.usd --out DIR`: one scene folder with ground truth from any USD stage."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pyarrow as pa
+import pyarrow.parquet as pq
+import pytest
+
+from gi_bench.cli import main
+from gi_bench.dataset.io import read_ground_truth, read_queries, read_scene_points
+from gi_bench.dataset.schema import GROUND_TRUTH_COLUMNS, QUERY_COLUMNS, SCENE_POINT_COLUMNS
+from gi_bench.errors import UsageError
+from gi_bench.render.render_usd import RenderConfig, RenderedSceneMeta, read_query_file
+
+SCRIPT = Path(sys.executable).with_name("gi-bench")
+GI = [str(SCRIPT)] if SCRIPT.exists() else [sys.executable, "-m", "gi_bench.cli"]
+FILES = {"scene.usdc", "scene_points.parquet", "queries.parquet", "ground_truth.parquet", "meta.json", "run.json"}
+FAST = ["--max-spp", "64", "--scene-points", "500"]
+
+# The box room of the frame test, in gi-bench's frame (Z up, metres).
+ROOM = (4.0, 3.0, 2.5)
+WALL_ALBEDO = (0.7, 0.6, 0.5)
+LIGHT_AT = (2.0, 1.5, 2.4)
+
+
+# --- a box room authored by hand ---------------------------------------------------------------
+
+
+def _room_quads() -> list[tuple[str, list[tuple[float, float, float]]]]:
+    """The six inward-facing walls (Z up, metres); counter-clockwise seen from inside."""
+    x, y, h = ROOM
+    return [
+        ("floor", [(0, 0, 0), (x, 0, 0), (x, y, 0), (0, y, 0)]),
+        ("ceiling", [(0, 0, h), (0, y, h), (x, y, h), (x, 0, h)]),
+        ("wall_south", [(0, 0, 0), (0, 0, h), (x, 0, h), (x, 0, 0)]),
+        ("wall_north", [(0, y, 0), (x, y, 0), (x, y, h), (0, y, h)]),
+        ("wall_west", [(0, 0, 0), (0, y, 0), (0, y, h), (0, 0, h)]),
+        ("wall_east", [(x, 0, 0), (x, 0, h), (x, y, h), (x, y, 0)]),
+    ]
+
+
+def write_box_room(path: Path, y_up_cm: bool = False, light: bool = True, glossy_floor: bool = False,
+                   unbound_patch: bool = False) -> Path:
+    """A closed box room with a RectLight under its ceiling, written with pxr directly.
+
+    y_up_cm: author it Y up in centimetres (every coordinate ×100, Z-up (X, Y, Z) stored as
+    (X, Z, −Y), the light turned by −90° about X so that its −Z still points down), which
+    gi-bench must read back as the very same scene.
+    """
+    from pxr import Gf, Sdf, Usd, UsdGeom, UsdLux, UsdShade
+
+    scale = 100.0 if y_up_cm else 1.0
+
+    def frame(p):
+        X, Y, Z = p
+        return Gf.Vec3f(*(scale * c for c in ((X, Z, -Y) if y_up_cm else (X, Y, Z))))
+
+    stage = Usd.Stage.CreateNew(str(path))
+    UsdGeom.SetStageUpAxis(stage, UsdGeom.Tokens.y if y_up_cm else UsdGeom.Tokens.z)
+    UsdGeom.SetStageMetersPerUnit(stage, 0.01 if y_up_cm else 1.0)
+    stage.SetDefaultPrim(UsdGeom.Xform.Define(stage, "/Room").GetPrim())
+
+    def material(name: str, lambertian: bool) -> UsdShade.Material:
+        mat = UsdShade.Material.Define(stage, f"/Room/Looks/{name}")
+        shader = UsdShade.Shader.Define(stage, f"/Room/Looks/{name}/Surface")
+        shader.CreateIdAttr("UsdPreviewSurface")
+        shader.CreateInput("diffuseColor", Sdf.ValueTypeNames.Color3f).Set(Gf.Vec3f(*WALL_ALBEDO))
+        if lambertian:  # UsdPreviewSurface's Lambertian pattern
+            shader.CreateInput("useSpecularWorkflow", Sdf.ValueTypeNames.Int).Set(1)
+            shader.CreateInput("specularColor", Sdf.ValueTypeNames.Color3f).Set(Gf.Vec3f(0, 0, 0))
+            shader.CreateInput("roughness", Sdf.ValueTypeNames.Float).Set(1.0)
+        mat.CreateSurfaceOutput().ConnectToSource(shader.ConnectableAPI(), "surface")
+        return mat
+
+    walls = material("walls", lambertian=True)
+    shiny = material("shiny", lambertian=False) if glossy_floor else walls
+    quads = _room_quads()
+    groups = [("shell", quads[1:], walls), ("floor", quads[:1], shiny)]
+    for name, faces, mat in groups:
+        mesh = UsdGeom.Mesh.Define(stage, f"/Room/Geometry/{name}")
+        mesh.CreatePointsAttr([frame(p) for _, quad in faces for p in quad])
+        mesh.CreateFaceVertexCountsAttr([4] * len(faces))
+        mesh.CreateFaceVertexIndicesAttr(list(range(4 * len(faces))))
+        mesh.CreateSubdivisionSchemeAttr(UsdGeom.Tokens.none)
+        UsdShade.MaterialBindingAPI.Apply(mesh.GetPrim()).Bind(mat)
+    if unbound_patch:  # a small floating quad without material: the reader warns about it
+        patch = UsdGeom.Mesh.Define(stage, "/Room/Geometry/patch")
+        patch.CreatePointsAttr([frame(p) for p in [(1, 1, 1), (1.2, 1, 1), (1.2, 1.2, 1), (1, 1.2, 1)]])
+        patch.CreateFaceVertexCountsAttr([4])
+        patch.CreateFaceVertexIndicesAttr([0, 1, 2, 3])
+        patch.CreateSubdivisionSchemeAttr(UsdGeom.Tokens.none)
+    if light:
+        rect = UsdLux.RectLight.Define(stage, "/Room/Lights/panel")
+        rect.CreateWidthAttr(1.0 * scale)
+        rect.CreateHeightAttr(0.5 * scale)
+        rect.CreateIntensityAttr(20.0)
+        rect.CreateNormalizeAttr(False)
+        xf = UsdGeom.Xformable(rect.GetPrim())
+        xf.AddTranslateOp().Set(Gf.Vec3d(*frame(LIGHT_AT)))
+        if y_up_cm:
+            xf.AddRotateXOp().Set(-90.0)
+    stage.GetRootLayer().Save()
+    return path
+
+
+# Physical points in the room (Z up, metres) with their normals, on every wall.
+ROOM_QUERIES = np.array([
+    [1.0, 1.0, 0.0, 0, 0, 1], [2.0, 1.5, 0.0, 0, 0, 1], [3.2, 2.4, 0.0, 0, 0, 1], [0.4, 2.7, 0.0, 0, 0, 1],
+    [0.0, 1.5, 1.2, 1, 0, 0], [4.0, 0.7, 0.6, -1, 0, 0], [2.5, 0.0, 1.8, 0, 1, 0], [1.5, 3.0, 0.9, 0, -1, 0],
+    [1.0, 1.0, 2.5, 0, 0, -1], [3.5, 2.5, 2.5, 0, 0, -1],
+], np.float64)
+
+
+def write_queries_file(path: Path, rows: np.ndarray = ROOM_QUERIES, **extra) -> Path:
+    cols = {name: pa.array(rows[:, k].astype(np.float32)) for k, name in enumerate(("x", "y", "z", "nx", "ny", "nz"))}
+    cols.update({k: (v if isinstance(v, pa.Array) else pa.array(v)) for k, v in extra.items()})
+    pq.write_table(pa.table(cols), path)
+    return path
+
+
+@pytest.fixture(scope="module")
+def room_usd(tmp_path_factory) -> Path:
+    return write_box_room(tmp_path_factory.mktemp("room") / "room_zup.usda")
+
+
+@pytest.fixture(scope="module")
+def tiny_usd(tmp_path_factory) -> Path:
+    from gi_bench.generators import generate_scene
+    from gi_bench.usd import write_usd
+
+    path = tmp_path_factory.mktemp("tiny") / "tiny.usdc"
+    write_usd(generate_scene("tiny", 0, 0), path, {"preset": "tiny", "seed": 0, "scene_index": 0})
+    return path
+
+
+def _meta(out: Path) -> dict:
+    return json.loads((out / "meta.json").read_text())
+
+
+def _fails(capsys, argv: list[str]) -> str:
+    """Run the CLI in process; it must exit 2 with one stderr line and no traceback."""
+    try:
+        code = main(argv)
+    except SystemExit as exc:  # argparse errors
+        code = exc.code
+    err = capsys.readouterr().err
+    assert code == 2, err
+    lines = err.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("gi-bench: error: "), err
+    assert "Traceback" not in err
+    return lines[0]
+
+
+# --- a generated scene end to end --------------------------------------------------------------
+
+
+def test_render_generated_scene_writes_a_consistent_folder(tiny_usd, tmp_path):
+    out = tmp_path / "out"
+    proc = subprocess.run([*GI, "render", str(tiny_usd), "--out", str(out), "--num-queries", "2000", *FAST],
+                          capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 0, proc.stderr
+    assert "rendered" in proc.stdout and "Traceback" not in proc.stderr
+    assert {p.name for p in out.iterdir()} == FILES
+    assert not [p for p in tmp_path.iterdir() if p.name.startswith(".")]  # no scratch left beside DIR
+
+    # data contract: column names, order and dtypes
+    assert pq.read_schema(out / "scene_points.parquet").names == list(SCENE_POINT_COLUMNS)
+    assert pq.read_schema(out / "queries.parquet").names == list(QUERY_COLUMNS)
+    assert pq.read_schema(out / "ground_truth.parquet").names == list(GROUND_TRUTH_COLUMNS)
+    points = read_scene_points(out / "scene_points.parquet")
+    qid, queries = read_queries(out / "queries.parquet")
+    gt = read_ground_truth(out / "ground_truth.parquet")
+    assert points.shape == (500, 12) and queries.dtype == np.float32
+    assert np.array_equal(qid, gt["query_id"]) and qid.dtype == np.uint32
+    assert np.isfinite(gt["irradiance"]).all() and (gt["irradiance"] >= 0).all()
+    assert np.isfinite(gt["stderr"]).all() and (gt["stderr"] >= 0).all()
+    assert (gt["spp"] >= 32).all() and (gt["spp"] <= 64).all()
+    assert gt["irradiance"].mean() > 0
+    np.testing.assert_allclose(np.linalg.norm(queries[:, 3:6], axis=1), 1.0, atol=1e-5)
+
+    meta = _meta(out)
+    loaded = RenderedSceneMeta.from_json((out / "meta.json").read_text())
+    assert loaded.scene_points.count == 500
+    refs = meta["references"]
+    assert meta["queries"]["count"] == refs["queries_in"] == 2000
+    assert meta["queries"]["kept"] == refs["queries_kept"] == len(qid)
+    assert refs["queries_in"] - refs["queries_kept"] == sum(refs["dropped"].values())
+    assert meta["queries"]["drawn"] == 2000 + meta["queries"]["rejected"]
+    sp = meta["scene_points"]
+    assert sp["drawn"] == sp["count"] + sp["rejected"] and sp["on_meshes"] + sp["on_lights"] == sp["count"]
+    assert meta["triangles"] > 0 and meta["meshes"] > 0 and sum(meta["lights"].values()) > 0
+    assert meta["reader_warnings"] == [] and meta["source"]["path"] == str(tiny_usd.absolute())
+    for name, rec in meta["files"].items():
+        assert (out / name).stat().st_size == rec["bytes"]
+    assert "wall_s" in json.loads((out / "run.json").read_text()) and "wall_s" not in json.dumps(meta)
+
+    # scene.usdc is the scene as read, with provenance naming the source
+    from pxr import Sdf
+
+    from gi_bench.usd import read_usd
+
+    layer = Sdf.Layer.FindOrOpen(str(out / "scene.usdc"))
+    provenance = json.loads(layer.customLayerData["gibench:provenance"])
+    assert provenance["source_sha256"] == meta["source"]["sha256"]
+    assert provenance["settings"]["num_queries"] == 2000 and "gi_bench_version" in provenance
+    assert read_usd(out / "scene.usdc").num_triangles == meta["triangles"]
+
+
+# --- frame and units ---------------------------------------------------------------------------
+
+
+def test_y_up_centimetres_gives_the_same_irradiance(tmp_path, capsys):
+    queries = write_queries_file(tmp_path / "queries.parquet")  # canonical frame: the same file for both
+    results = {}
+    # Different seeds, so that the two estimates are independent and the 3σ test is a real
+    # statistical comparison (with one seed the two renders agree to the last bit).
+    for frame, y_up, seed in (("zup_m", False, "0"), ("yup_cm", True, "1")):
+        usd = write_box_room(tmp_path / f"room_{frame}.usda", y_up_cm=y_up)
+        out = tmp_path / frame
+        assert main(["render", str(usd), "--out", str(out), "--queries", str(queries), "--scene-points", "200",
+                     "--min-spp", "256", "--max-spp", "1024", "--seed", seed]) == 0
+        assert "warning" not in capsys.readouterr().err
+        meta = _meta(out)
+        assert meta["references"]["queries_kept"] == len(ROOM_QUERIES), meta["references"]["dropped"]
+        qid, values = read_queries(out / "queries.parquet")
+        np.testing.assert_allclose(values[:, 6:9], np.tile(WALL_ALBEDO, (len(qid), 1)), atol=1e-6)
+        results[frame] = (meta, read_ground_truth(out / "ground_truth.parquet"))
+    (meta_a, a), (meta_b, b) = results["zup_m"], results["yup_cm"]
+    np.testing.assert_allclose(meta_b["bounds"]["min"], meta_a["bounds"]["min"], atol=1e-5)
+    np.testing.assert_allclose(meta_b["bounds"]["max"], [*ROOM[:2], ROOM[2]], atol=1e-5)
+    assert np.array_equal(a["query_id"], b["query_id"])
+    assert (a["irradiance"] > 0).all()
+    combined = np.sqrt(a["stderr"].astype(np.float64) ** 2 + b["stderr"].astype(np.float64) ** 2)
+    diff = np.abs(a["irradiance"].astype(np.float64) - b["irradiance"])
+    assert (diff <= 3 * combined + 1e-6).all(), (diff / combined).max()
+
+
+# --- queries files ----------------------------------------------------------------------------
+
+
+def test_queries_without_albedo_take_it_from_the_scene_and_keep_ids(room_usd, tmp_path, capsys):
+    rows = ROOM_QUERIES.copy()
+    rows[0, 3:6] = (0.0, 0.0, 1.004)  # slightly off unit length: normalized
+    rows = np.concatenate([rows, [[2.0, 1.5, 1.0, 0, 0, 1]]])  # in mid-air: dropped by the probe check
+    ids = np.arange(100, 100 + len(rows), dtype=np.uint32)[::-1].copy()
+    f = write_queries_file(tmp_path / "q.parquet", rows, query_id=pa.array(ids))
+    out = tmp_path / "out"
+    assert main(["render", str(room_usd), "--out", str(out), "--queries", str(f), *FAST]) == 0
+    qid, values = read_queries(out / "queries.parquet")
+    assert list(qid) == list(ids[:-1])
+    np.testing.assert_allclose(values[:, 6:9], np.tile(WALL_ALBEDO, (len(qid), 1)), atol=1e-6)
+    np.testing.assert_allclose(values[0, 3:6], [0, 0, 1], atol=1e-7)
+    meta = _meta(out)
+    assert meta["queries"]["source"] == "file" and meta["queries"]["albedo"] == "scene"
+    assert meta["queries"]["normalized_normals"] == 1
+    assert meta["references"]["dropped"]["missed"] == 1 and meta["queries"]["kept"] == len(rows) - 1
+    assert np.array_equal(read_ground_truth(out / "ground_truth.parquet")["query_id"], qid)
+
+    # given albedo is kept as given
+    albedo = {c: pa.array(np.full(len(ROOM_QUERIES), v, np.float32))
+              for c, v in zip(("albedo_r", "albedo_g", "albedo_b"), (0.1, 0.2, 0.3), strict=True)}
+    f2 = write_queries_file(tmp_path / "q2.parquet", **albedo)
+    out2 = tmp_path / "out2"
+    assert main(["render", str(room_usd), "--out", str(out2), "--queries", str(f2), *FAST]) == 0
+    _, values2 = read_queries(out2 / "queries.parquet")
+    np.testing.assert_allclose(values2[:, 6:9], np.tile((0.1, 0.2, 0.3), (len(values2), 1)), atol=1e-7)
+
+
+def _bad_files(tmp: Path) -> dict[str, tuple[Path, str]]:
+    n = len(ROOM_QUERIES)
+    cases: dict[str, tuple[Path, str]] = {}
+
+    def rows(**edit):
+        r = ROOM_QUERIES.copy()
+        for (i, j), v in edit.get("at", {}).items():
+            r[i, j] = v
+        return r
+
+    def put(name, path, expect):
+        cases[name] = (path, expect)
+
+    t = pa.table({c: pa.array(ROOM_QUERIES[:, k]) for k, c in enumerate(("x", "y", "z", "nx", "ny"))})
+    pq.write_table(t, tmp / "missing.parquet")
+    put("missing column", tmp / "missing.parquet", "missing column(s) nz")
+    t = pa.table({"x": pa.array(["a"] * n), **{c: pa.array(ROOM_QUERIES[:, k + 1])
+                                                for k, c in enumerate(("y", "z", "nx", "ny", "nz"))}})
+    pq.write_table(t, tmp / "strings.parquet")
+    put("non-numeric", tmp / "strings.parquet", "x is string (needs numbers)")
+    put("nan", write_queries_file(tmp / "nan.parquet", rows(at={(2, 1): np.nan})), "NaN or infinite")
+    put("inf", write_queries_file(tmp / "inf.parquet", rows(at={(3, 5): np.inf})), "NaN or infinite")
+    put("zero normal", write_queries_file(tmp / "zero.parquet", rows(at={(0, 5): 0.0})), "zero-length normal")
+    put("long normal", write_queries_file(tmp / "long.parquet", rows(at={(1, 5): 2.0})), "not of unit length")
+    put("duplicate ids", write_queries_file(tmp / "dup.parquet", query_id=pa.array([1, 2, 3, 4, 5, 6, 7, 8, 9, 1],
+                                                                              pa.uint32())), "duplicate query_id")
+    put("float ids", write_queries_file(tmp / "fid.parquet", query_id=pa.array(np.arange(n, dtype=np.float64))),
+        "query_id is double")
+    put("negative ids", write_queries_file(tmp / "neg.parquet", query_id=pa.array(np.arange(n) - 1)),
+        "uint32 range")
+    put("empty", write_queries_file(tmp / "empty.parquet", ROOM_QUERIES[:0]), "no rows")
+    put("partial albedo", write_queries_file(tmp / "pa.parquet", albedo_r=pa.array(np.ones(n, np.float32))),
+        "not all of")
+    put("albedo range", write_queries_file(tmp / "ar.parquet", **{c: pa.array(np.full(n, 1.5, np.float32))
+                                                                  for c in ("albedo_r", "albedo_g", "albedo_b")}),
+        "outside [0, 1]")
+    (tmp / "text.parquet").write_text("x,y,z\n1,2,3\n")
+    put("not parquet", tmp / "text.parquet", "not a readable Parquet file")
+    put("no such file", tmp / "absent.parquet", "does not exist")
+    return cases
+
+
+def test_bad_queries_files_fail_in_one_line_and_write_nothing(room_usd, tmp_path, capsys):
+    cases = _bad_files(tmp_path)
+    out = tmp_path / "out"
+    for name, (path, expect) in cases.items():
+        line = _fails(capsys, ["render", str(room_usd), "--out", str(out), "--queries", str(path)])
+        assert expect in line and str(path) in line, (name, line)
+        assert not out.exists(), name
+    with pytest.raises(UsageError, match="zero-length normal"):
+        read_query_file(cases["zero normal"][0])
+
+
+def test_num_queries_and_queries_exclude_each_other(room_usd, tmp_path, capsys):
+    f = write_queries_file(tmp_path / "q.parquet")
+    out = tmp_path / "out"
+    line = _fails(capsys, ["render", str(room_usd), "--out", str(out), "--queries", str(f), "--num-queries", "5"])
+    assert "not allowed with" in line
+    assert not out.exists()
+    assert "exclude each other" in " ".join(RenderConfig(room_usd, out, num_queries=5, queries_file=f).validate())
+    problems = RenderConfig(room_usd, out, min_spp=64, max_spp=32, target_rel_error=2.0, seed=-1).validate()
+    assert len(problems) == 3
+
+
+# --- scenes that cannot be rendered, and the output folder ------------------------------------
+
+
+def test_dark_scene_needs_allow_dark_and_then_renders_zeros(tmp_path, capsys):
+    dark = write_box_room(tmp_path / "dark.usda", light=False)
+    out = tmp_path / "out"
+    line = _fails(capsys, ["render", str(dark), "--out", str(out), "--num-queries", "200", *FAST])
+    assert "no emitters" in line and "--allow-dark" in line
+    assert not out.exists()
+    assert main(["render", str(dark), "--out", str(out), "--num-queries", "200", *FAST, "--allow-dark"]) == 0
+    gt = read_ground_truth(out / "ground_truth.parquet")
+    assert len(gt["query_id"]) > 150
+    assert (gt["irradiance"] == 0).all() and (gt["stderr"] == 0).all()
+
+
+def test_missing_and_corrupt_usd_fail_in_one_line(tmp_path, capsys):
+    bad = tmp_path / "bad.usda"
+    bad.write_bytes(b"#usda 1.0\n(\n def Xform ")
+    for path in (tmp_path / "absent.usda", bad):
+        line = _fails(capsys, ["render", str(path), "--out", str(tmp_path / "out")])
+        assert "cannot read" in line
+        assert not (tmp_path / "out").exists()
+
+
+def test_glossy_surfaces_get_no_queries(tmp_path, capsys):
+    usd = write_box_room(tmp_path / "glossy.usda", glossy_floor=True)
+    out = tmp_path / "sampled"
+    assert main(["render", str(usd), "--out", str(out), "--num-queries", "300", *FAST]) == 0
+    _, values = read_queries(out / "queries.parquet")
+    assert (values[:, 2] > 1e-3).all()  # none on the glossy floor
+    f = write_queries_file(tmp_path / "q.parquet")
+    out2 = tmp_path / "from_file"
+    assert main(["render", str(usd), "--out", str(out2), "--queries", str(f), *FAST]) == 0
+    dropped = _meta(out2)["references"]["dropped"]
+    assert dropped["glossy"] == 4 and _meta(out2)["queries"]["kept"] == len(ROOM_QUERIES) - 4
+
+
+def test_existing_folder_needs_overwrite_and_stays_intact_on_errors(room_usd, tmp_path, capsys, monkeypatch):
+    out = tmp_path / "out"
+    args = ["render", str(room_usd), "--out", str(out), "--num-queries", "200", *FAST]
+    assert main(args) == 0
+    before = {p.name: p.read_bytes() for p in out.iterdir()}
+    line = _fails(capsys, args)
+    assert "not empty" in line and "--overwrite" in line
+    assert {p.name: p.read_bytes() for p in out.iterdir()} == before
+
+    # an error while writing leaves the old folder as it was and no scratch beside it
+    import gi_bench.dataset.io as io
+
+    def broken(*a, **k):
+        raise OSError(28, "No space left on device")
+
+    monkeypatch.setattr(io, "write_ground_truth", broken)
+    assert "No space left" in _fails(capsys, [*args, "--overwrite"])
+    monkeypatch.undo()
+    assert {p.name: p.read_bytes() for p in out.iterdir()} == before
+    assert [p.name for p in tmp_path.iterdir() if p.name.startswith(".")] == []
+
+    # --overwrite replaces an earlier render; the same seed gives the same content
+    assert main([*args, "--overwrite"]) == 0
+    for name in ("scene_points.parquet", "queries.parquet", "ground_truth.parquet", "scene.usdc", "meta.json"):
+        assert (out / name).read_bytes() == before[name], name
+
+    # ... but never a folder holding anything else
+    (out / "notes.txt").write_text("mine")
+    line = _fails(capsys, [*args, "--overwrite"])
+    assert "notes.txt" in line and (out / "notes.txt").read_text() == "mine"
+
+    empty = tmp_path / "empty"
+    empty.mkdir()
+    assert main(["render", str(room_usd), "--out", str(empty), "--num-queries", "50", *FAST]) == 0
+    assert {p.name for p in empty.iterdir()} == FILES
+
+
+def test_reader_warnings_go_to_stderr_and_meta(tmp_path, capsys):
+    usd = write_box_room(tmp_path / "patch.usda", unbound_patch=True)
+    out = tmp_path / "out"
+    assert main(["render", str(usd), "--out", str(out), "--num-queries", "100", *FAST]) == 0
+    captured = capsys.readouterr()
+    lines = captured.err.strip().splitlines()
+    assert lines and all(line.startswith("gi-bench: warning: ") for line in lines), captured.err
+    assert any("/Room/Geometry/patch" in line and "no bound material" in line for line in lines)
+    meta = _meta(out)
+    assert [f"gi-bench: warning: {w}" for w in meta["reader_warnings"]] == lines
+    assert "1 reader warning(s)" in captured.out
