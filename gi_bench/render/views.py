@@ -1,0 +1,630 @@
+"""View rasters: cameras in a scene, one query point per pixel with its ground truth, images.
+
+`place_cameras(scene, k, rng)` puts k pinhole cameras inside rooms at eye height, clear of
+every solid and wall, looking slightly down at the far part of the room or a placed piece.
+
+`render_view(converted, camera, width, height, ...)` returns a `ViewResult`:
+
+- **raster**: one primary ray through the centre of every pixel (pinhole; ``Camera.fov_deg``
+  is the vertical field of view; ``px`` counts columns from the left, ``py`` rows from the
+  top; pixel (px, py) looks through film point ((px + 0.5) / W, (py + 0.5) / H)). Every hit
+  is classified (`PIXEL_CLASSES`): a hit on the front face of a Lambertian scene surface is a
+  query candidate ``[x y z nx ny nz albedo_r albedo_g albedo_b]`` (the hit position, the
+  geometric normal of the face, the diffuse reflectance Mitsuba's BSDF reports there); misses,
+  UsdLux light prims (they reflect nothing: not query points), back faces and non-Lambertian
+  (glossy) surfaces are not.
+- **ground truth**: `estimate_irradiance` on the candidates (the same probe-ray estimator and
+  settings as the scene's query points). Candidates it rejects (occluded, back-facing, black,
+  missed) are dropped from the queries and counted, as in `gi_bench.render.ground_truth`.
+- **images** ([H, W, C] float32): ``beauty`` = ``albedo · E / π + emission`` at query pixels
+  and ``emission`` elsewhere, where ``emission`` is the radiance the primary ray sees on the
+  hit surface (emissive meshes and the front of light prims; one-sided, as in Mitsuba). The
+  shading is exact for Lambertian surfaces (``Lo = Le + ρ/π · E``); pixels of other classes
+  carry only their emission (rejected candidates on black faces are thereby exact; occluded
+  ones, which need a surface within 0.5 mm, are rare and counted). AOVs from the same primary
+  hits (no second renderer pass): ``albedo``, ``normal`` (geometric, as Mitsuba reports it;
+  it points away from the camera on back faces), ``position``, ``depth`` (distance along the
+  primary ray, in metres), ``emission``, ``irradiance`` and ``stderr`` (query pixels), and
+  ``spp`` and ``pixel_class`` (codes of `PIXEL_CLASSES`). Pixels without a value hold 0.
+- **conventional image**: ``mi.render`` of the same camera (``perspective`` sensor,
+  ``fov_axis = "y"``, box pixel filter so a pixel is its area average, ``path`` integrator
+  with ``max_depth = -1``, ``independent`` sampler) at ``pt_spp``, with its wall time (after a
+  sync). A fresh sensor is built per call, so `mi.render`'s side effect on the sensor's sample
+  count never leaks into later calls.
+
+`write_view(folder, result)` writes ``views/<view_id>.json``, ``.exr`` (beauty + AOVs +
+irradiance + stderr), ``_pt.exr``, ``.png`` and ``_pt.png`` (the path-traced image at the
+beauty's exposure) under ``folder``; the raster queries and ground truth stay arrays in the
+`ViewResult` for the caller to store.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+import re
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from gi_bench.scene import Ball, Box, Camera, Cylinder, Room, Scene
+
+VIEW_FORMAT_VERSION = 1
+
+PIXEL_CLASSES: tuple[str, ...] = ("miss", "query", "light", "back_face", "rejected", "non_lambertian")
+PIXEL_MISS, PIXEL_QUERY, PIXEL_LIGHT, PIXEL_BACK_FACE, PIXEL_REJECTED, PIXEL_NON_LAMBERTIAN = range(6)
+
+# camera placement (metres, degrees)
+EYE_HEIGHT = (1.5, 1.7)
+SOLID_CLEARANCE = 0.3
+WALL_CLEARANCE = 0.3
+CEILING_CLEARANCE = 0.25
+FOV_RANGE = (55.0, 75.0)
+PITCH_RANGE = (6.0, 20.0)  # degrees below the horizon
+MIN_TARGET_DISTANCE = 1.0
+FREE_VIEW_DISTANCE = 0.8  # the first metres of the view axis must be in the air
+CAMERA_SEPARATION = 0.75  # preferred distance between two cameras of one scene
+ATTEMPTS_PER_ROOM = 300
+ACROSS_ANGLE = 40.0  # degrees: a far-room target lies this close to the direction of the room centre
+
+PT_MAX_DEPTH = -1
+_VIEW_ID_RE = re.compile(r"^[A-Za-z0-9_][A-Za-z0-9_.-]*$")
+
+
+# --- camera placement ---------------------------------------------------------------------------
+
+
+def _scene_label(scene: Scene) -> str:
+    md = scene.metadata or {}
+    if {"preset", "seed", "index"} <= md.keys():
+        return f"scene {md['preset']}/{md['seed']}/{md['index']}"
+    return f"scene {md['name']!r}" if "name" in md else "the scene"
+
+
+def _solid_distance(solid: Any, p: np.ndarray) -> np.ndarray:
+    """[N] signed distance (negative inside; a lower bound outside for tubes) of points [N, 3]."""
+    p = np.asarray(p, np.float64)
+    if isinstance(solid, Box):
+        c, s = math.cos(-solid.yaw), math.sin(-solid.yaw)
+        d = p - np.asarray(solid.center, np.float64)
+        local = np.stack([c * d[:, 0] - s * d[:, 1], s * d[:, 0] + c * d[:, 1], d[:, 2]], axis=1)
+        q = np.abs(local) - np.asarray(solid.half, np.float64)
+        return np.linalg.norm(np.maximum(q, 0.0), axis=1) + np.minimum(q.max(axis=1), 0.0)
+    if isinstance(solid, Cylinder):
+        d = p - np.asarray(solid.center, np.float64)
+        r = np.hypot(d[:, 0], d[:, 1])
+        q = np.stack([r - solid.radius, np.abs(d[:, 2]) - solid.half_height], axis=1)
+        outer = np.linalg.norm(np.maximum(q, 0.0), axis=1) + np.minimum(q.max(axis=1), 0.0)
+        return np.maximum(outer, solid.inner_radius - r) if solid.inner_radius > 0 else outer
+    if isinstance(solid, Ball):
+        return np.linalg.norm(p - np.asarray(solid.center, np.float64), axis=1) - solid.radius
+    # an unknown solid kind: probe its `contains` on a shell of directions (inside -> -1)
+    dirs = _SHELL_DIRECTIONS
+    near = np.zeros(len(p), bool)
+    for radius in (0.0, 0.5 * SOLID_CLEARANCE, SOLID_CLEARANCE):
+        pts = p[:, None, :] + radius * dirs[None, :, :]
+        near |= np.asarray(solid.contains(pts.reshape(-1, 3))).reshape(len(p), -1).any(axis=1)
+    return np.where(near, -1.0, np.inf)
+
+
+def _fibonacci_sphere(n: int) -> np.ndarray:
+    k = np.arange(n) + 0.5
+    z = 1.0 - 2.0 * k / n
+    phi = k * math.pi * (3.0 - math.sqrt(5.0))
+    r = np.sqrt(1.0 - z * z)
+    return np.stack([r * np.cos(phi), r * np.sin(phi), z], axis=1)
+
+
+_SHELL_DIRECTIONS = _fibonacci_sphere(64)
+
+
+def _clearance(scene: Scene, p: np.ndarray) -> np.ndarray:
+    """[N] distance from points [N, 3] to the nearest solid or light prim (negative: inside)."""
+    p = np.atleast_2d(np.asarray(p, np.float64))
+    best = np.full(len(p), np.inf)
+    for solid in scene.solids:
+        best = np.minimum(best, _solid_distance(solid, p))
+    for light in scene.lights:
+        if light.kind == "distant":
+            continue
+        extent = math.hypot(light.width, light.height) / 2 if light.kind == "rect" else light.radius
+        best = np.minimum(best, np.linalg.norm(p - light.position, axis=1) - extent)
+    return best
+
+
+def _inside_any_solid(scene: Scene, p: np.ndarray) -> np.ndarray:
+    p = np.atleast_2d(np.asarray(p, np.float64))
+    out = np.zeros(len(p), bool)
+    for solid in scene.solids:
+        out |= np.asarray(solid.contains(p), bool)
+    return out
+
+
+def _content_targets(scene: Scene, room: Room) -> np.ndarray:
+    """[K, 3] centres of the solids standing in `room` (furniture parts), for cameras to look at."""
+    out = []
+    for solid in scene.solids:
+        if not hasattr(solid, "aabb"):
+            continue
+        lo, hi = solid.aabb()
+        c = 0.5 * (lo + hi)
+        inside = room.x0 < c[0] < room.x1 and room.y0 < c[1] < room.y1
+        if inside and room.floor_z < c[2] < room.floor_z + 2.0 and (hi - lo)[:2].max() < 0.8 * max(
+                room.x1 - room.x0, room.y1 - room.y0):
+            out.append(c)
+    return np.asarray(out, np.float64).reshape(-1, 3)
+
+
+def _try_camera(scene: Scene, room: Room, pieces: np.ndarray, rng: np.random.Generator, others: list[np.ndarray],
+                separation: float) -> tuple[np.ndarray, np.ndarray] | None:
+    """One random attempt: (position, target) or None."""
+    x0, x1 = room.x0 + WALL_CLEARANCE, room.x1 - WALL_CLEARANCE
+    y0, y1 = room.y0 + WALL_CLEARANCE, room.y1 - WALL_CLEARANCE
+    z_hi = min(room.floor_z + EYE_HEIGHT[1], room.ceiling_z - CEILING_CLEARANCE)
+    z_lo = room.floor_z + EYE_HEIGHT[0]
+    if x1 <= x0 or y1 <= y0 or z_hi < z_lo:
+        return None
+    pos = np.array([rng.uniform(x0, x1), rng.uniform(y0, y1), rng.uniform(z_lo, z_hi)])
+    targets_far = np.stack([rng.uniform(x0, x1, 24), rng.uniform(y0, y1, 24)], axis=1)
+    use_piece = rng.random() < 0.5
+    pitch = math.radians(rng.uniform(*PITCH_RANGE))
+    if any(np.linalg.norm(pos - o) < separation for o in others):
+        return None
+    if _clearance(scene, pos[None])[0] < SOLID_CLEARANCE:
+        return None
+    # where to look: a piece of furniture, else the far part of the room
+    if use_piece and len(pieces):
+        dist = np.hypot(*(pieces[:, :2] - pos[:2]).T)
+        ok = np.flatnonzero(dist >= MIN_TARGET_DISTANCE + 0.5)
+        look_xy = pieces[ok[int(rng.integers(len(ok)))], :2] if len(ok) else None
+    else:
+        look_xy = None
+    if look_xy is None:
+        # across the room: far candidates within ACROSS_ANGLE of the direction to the room centre
+        dist = np.hypot(*(targets_far - pos[:2]).T)
+        to_centre = np.array([0.5 * (room.x0 + room.x1), 0.5 * (room.y0 + room.y1)]) - pos[:2]
+        good = dist >= 0.7 * dist.max()
+        if np.linalg.norm(to_centre) > 0.5:
+            cos = (targets_far - pos[:2]) @ to_centre / np.maximum(dist * np.linalg.norm(to_centre), 1e-9)
+            good &= cos > math.cos(math.radians(ACROSS_ANGLE))
+        if not good.any():
+            return None
+        look_xy = targets_far[np.flatnonzero(good)[0]]
+    horizontal = float(np.hypot(*(look_xy - pos[:2])))
+    if horizontal < MIN_TARGET_DISTANCE:
+        return None
+    target = np.array([look_xy[0], look_xy[1], pos[2] - horizontal * math.tan(pitch)])
+    target[2] = max(target[2], room.floor_z + 0.1)
+    axis = (target - pos) / np.linalg.norm(target - pos)
+    steps = pos + np.linspace(0.05, FREE_VIEW_DISTANCE, 16)[:, None] * axis
+    if _inside_any_solid(scene, steps).any():
+        return None
+    return pos, target
+
+
+def place_cameras(scene: Scene, k: int, rng: np.random.Generator) -> list[Camera]:
+    """k cameras inside the scene's rooms (rules: module docstring), a pure function of rng.
+
+    Rooms with lights on are used first, round-robin from the largest; a room where no valid
+    spot is found in `ATTEMPTS_PER_ROOM` draws is skipped. Every camera is at eye height
+    (`EYE_HEIGHT` above the floor, below the ceiling by `CEILING_CLEARANCE`), at least
+    `WALL_CLEARANCE` from the room's walls and `SOLID_CLEARANCE` from every solid and light
+    prim, with its first `FREE_VIEW_DISTANCE` metres of view in the air, pitched
+    `PITCH_RANGE` degrees down, fov drawn from `FOV_RANGE`. Raises ValueError naming the
+    scene when no room has a valid spot.
+    """
+    if k < 0:
+        raise ValueError(f"k must be >= 0, got {k}")
+    if k == 0:
+        return []
+    if not scene.rooms:
+        raise ValueError(f"{_scene_label(scene)} has no rooms to place cameras in")
+    lit = sorted((r for r in scene.rooms if r.lights_on), key=lambda r: (-r.area, r.index))
+    dark = sorted((r for r in scene.rooms if not r.lights_on), key=lambda r: (-r.area, r.index))
+    order = lit + dark
+    dead: set[int] = set()
+    cameras: list[Camera] = []
+    placed: list[np.ndarray] = []
+    pieces: dict[int, np.ndarray] = {}
+    next_room = 0
+    while len(cameras) < k:
+        live = [r for r in order if r.index not in dead]
+        live_lit = [r for r in live if r.lights_on]
+        pool = live_lit or live
+        if not pool:
+            raise ValueError(f"{_scene_label(scene)}: no valid camera spot in any room (eye height "
+                             f"{EYE_HEIGHT[0]}-{EYE_HEIGHT[1]} m, {SOLID_CLEARANCE} m clear of solids and walls)")
+        room = pool[next_room % len(pool)]
+        if room.index not in pieces:
+            pieces[room.index] = _content_targets(scene, room)
+        found = None
+        for attempt in range(ATTEMPTS_PER_ROOM):
+            separation = CAMERA_SEPARATION if attempt < ATTEMPTS_PER_ROOM // 2 else 0.0
+            found = _try_camera(scene, room, pieces[room.index], rng, placed, separation)
+            if found is not None:
+                break
+        if found is None:
+            dead.add(room.index)
+            continue
+        pos, target = found
+        fov = float(rng.uniform(*FOV_RANGE))
+        cameras.append(Camera(name=f"camera_{len(cameras)}", position=tuple(float(v) for v in pos),
+                              target=tuple(float(v) for v in target), up=(0.0, 0.0, 1.0), fov_deg=fov,
+                              room=room.index))
+        placed.append(pos)
+        next_room += 1
+    return cameras
+
+
+# --- rays ---------------------------------------------------------------------------------------
+
+
+def camera_frame(camera: Camera) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(forward, right, up) unit vectors of a camera; ValueError when degenerate."""
+    pos = np.asarray(camera.position, np.float64)
+    fwd = np.asarray(camera.target, np.float64) - pos
+    up = np.asarray(camera.up, np.float64)
+    if not (np.isfinite(pos).all() and np.isfinite(fwd).all() and np.isfinite(up).all()):
+        raise ValueError(f"camera {camera.name!r} has non-finite position, target or up")
+    if np.linalg.norm(fwd) < 1e-9:
+        raise ValueError(f"camera {camera.name!r}: target equals position")
+    fwd /= np.linalg.norm(fwd)
+    right = np.cross(fwd, up)
+    if np.linalg.norm(right) < 1e-6:
+        raise ValueError(f"camera {camera.name!r}: up vector is parallel to the view direction")
+    right /= np.linalg.norm(right)
+    return fwd, right, np.cross(right, fwd)
+
+
+def pixel_directions(camera: Camera, width: int, height: int) -> np.ndarray:
+    """[H·W, 3] float64 unit directions through the pixel centres, row-major from the top-left."""
+    if not 0.0 < camera.fov_deg < 180.0:
+        raise ValueError(f"camera {camera.name!r}: fov_deg must be in (0, 180), got {camera.fov_deg}")
+    fwd, right, up = camera_frame(camera)
+    half = math.tan(math.radians(camera.fov_deg) / 2.0)
+    py, px = np.mgrid[0:height, 0:width].astype(np.float64)
+    x = ((px + 0.5) / width * 2.0 - 1.0) * half * (width / height)
+    y = (1.0 - (py + 0.5) / height * 2.0) * half
+    d = fwd + x[..., None] * right + y[..., None] * up
+    d /= np.linalg.norm(d, axis=-1, keepdims=True)
+    return d.reshape(-1, 3)
+
+
+def _aligned_f32(a: np.ndarray) -> np.ndarray:
+    """Contiguous float32 copy at a 64-byte boundary (alignment is baked into Dr.Jit kernels)."""
+    buf = np.empty(a.size + 16, np.float32)
+    start = (-buf.ctypes.data % 64) // 4
+    out = buf[start:start + a.size]
+    out[:] = a
+    return out
+
+
+@dataclass
+class _Hits:
+    valid: np.ndarray  # [N] bool
+    t: np.ndarray  # [N]
+    p: np.ndarray  # [N, 3]
+    n: np.ndarray  # [N, 3] geometric normal
+    albedo: np.ndarray  # [N, 3]
+    emission: np.ndarray  # [N, 3]
+    group: np.ndarray  # [N] int, index into MitsubaScene.groups (-1 miss)
+    lambertian: np.ndarray  # [N] bool
+
+
+def _primary_hits(converted, origin: np.ndarray, dirs: np.ndarray) -> _Hits:
+    from gi_bench.render.backend import load_mitsuba
+
+    mi, dr, _ = load_mitsuba()
+    scene = converted.mi_scene
+
+    def vec(cls, a):
+        return cls(*(mi.Float(_aligned_f32(a[:, k])) for k in range(3)))
+
+    o = mi.Point3f(*(dr.opaque(mi.Float, float(v)) for v in origin))  # opaque: one kernel for all cameras
+    ray = mi.Ray3f(o, vec(mi.Vector3f, dirs))
+    si = scene.ray_intersect(ray)
+    valid = si.is_valid()
+    bsdf = si.bsdf()
+    albedo = bsdf.eval_diffuse_reflectance(si, valid)
+    emission = si.emitter(scene).eval(si, valid)
+    group = converted.group_index(si)
+    flags = bsdf.flags()
+    out = [valid, si.t, si.p, si.n, albedo, emission, group, flags]
+    dr.eval(*out)
+
+    def comp(v):
+        return np.stack([np.asarray(v[k].numpy(), np.float64) for k in range(3)], axis=1)
+
+    valid_np = np.asarray(valid.numpy(), bool)
+    lobes = np.asarray(flags.numpy()).astype(np.int64) & int(mi.BSDFFlags.All)
+    hits = _Hits(valid=valid_np, t=np.asarray(si.t.numpy(), np.float64), p=comp(si.p), n=comp(si.n),
+                 albedo=comp(albedo), emission=comp(emission), group=np.asarray(group.numpy(), np.int64),
+                 lambertian=lobes == int(mi.BSDFFlags.DiffuseReflection))
+    for a in (hits.t, hits.p, hits.n, hits.albedo):
+        a[~valid_np] = 0.0
+    hits.emission[~np.isfinite(hits.emission)] = 0.0
+    return hits
+
+
+# --- the view -----------------------------------------------------------------------------------
+
+
+@dataclass
+class ViewResult:
+    """One rendered view (M pixels = height · width; P kept query points, row-major order).
+
+    queries: [P, 9] float32 ``x y z nx ny nz albedo_r albedo_g albedo_b``.
+    px, py: [P] uint32 pixel column (from the left) and row (from the top).
+    irradiance, stderr: [P, 3] float32 W/m² ground truth and its standard error; spp [P] uint32.
+    pixel_class: [H, W] uint8 codes of `PIXEL_CLASSES`.
+    layers: [H, W, C] float32 images (module docstring), ``depth`` and ``spp`` are [H, W].
+    pt_image: [H, W, 3] float32 ``mi.render`` image (None when pt_spp was 0).
+    counts, stats: what `write_view` records (pixel counts per class, rejects per reason,
+    spp statistics, settings, timings in seconds, backend).
+    """
+
+    view_id: str
+    camera: Camera
+    width: int
+    height: int
+    queries: np.ndarray
+    px: np.ndarray
+    py: np.ndarray
+    irradiance: np.ndarray
+    stderr: np.ndarray
+    spp: np.ndarray
+    pixel_class: np.ndarray
+    layers: dict[str, np.ndarray]
+    pt_image: np.ndarray | None
+    pt_spp: int
+    pt_seconds: float
+    pt_seed: int = 0
+    counts: dict = field(default_factory=dict)
+    stats: dict = field(default_factory=dict)
+
+    @property
+    def hit_mask(self) -> np.ndarray:
+        """[H, W] bool: the primary ray hit a surface."""
+        return self.pixel_class != PIXEL_MISS
+
+    @property
+    def query_mask(self) -> np.ndarray:
+        """[H, W] bool: the pixel is one of the P query points (with ground truth)."""
+        return self.pixel_class == PIXEL_QUERY
+
+    @property
+    def beauty(self) -> np.ndarray:
+        return self.layers["beauty"]
+
+
+def _derived_seed(seed: int, purpose: int) -> int:
+    return int(np.random.SeedSequence([seed & 0xFFFFFFFF, seed >> 32, 0x7669657773, purpose])
+               .generate_state(1, np.uint32)[0])
+
+
+def render_path_traced(converted, camera: Camera, width: int, height: int, spp: int, seed: int = 0
+                       ) -> tuple[np.ndarray, float]:
+    """([H, W, 3] float32, wall seconds) of ``mi.render`` (path, max_depth -1, independent, box filter)."""
+    from gi_bench.render.backend import load_mitsuba
+
+    mi, dr, _ = load_mitsuba()
+    camera_frame(camera)  # validates
+    sensor = mi.load_dict({
+        "type": "perspective", "fov": float(camera.fov_deg), "fov_axis": "y",
+        "to_world": mi.ScalarTransform4f().look_at(origin=[float(v) for v in camera.position],
+                                                   target=[float(v) for v in camera.target],
+                                                   up=[float(v) for v in camera.up]),
+        "film": {"type": "hdrfilm", "width": int(width), "height": int(height), "rfilter": {"type": "box"},
+                 "pixel_format": "rgb"},
+        "sampler": {"type": "independent", "sample_count": int(spp)},
+    })
+    integrator = mi.load_dict({"type": "path", "max_depth": PT_MAX_DEPTH})
+    dr.sync_thread()
+    start = time.perf_counter()
+    image = mi.render(converted.mi_scene, sensor=sensor, integrator=integrator, spp=int(spp), seed=int(seed))
+    out = np.array(image, dtype=np.float32)  # reading back syncs
+    dr.sync_thread()
+    seconds = time.perf_counter() - start
+    return np.ascontiguousarray(out[:, :, :3]), seconds
+
+
+def render_view(scene_or_converted, camera: Camera, width: int, height: int, *, view_id: str,
+                target_rel_error: float = 0.02, min_spp: int = 32, max_spp: int = 4096, seed: int = 0,
+                pt_spp: int = 64) -> ViewResult:
+    """Render one view: raster queries + ground truth, shaded image, AOVs, ``mi.render`` image.
+
+    scene_or_converted: a `Scene` (converted here) or the `MitsubaScene` of `to_mitsuba`
+        (convert once and reuse it for all views of a scene).
+    target_rel_error, min_spp, max_spp, seed: the estimator's settings (`estimate_irradiance`).
+    pt_spp: samples per pixel of the conventional image (0: skip it). Its sampler seed is
+        derived from `seed`.
+    """
+    from gi_bench.render.estimator import REJECT_REASONS, estimate_irradiance
+    from gi_bench.render.mitsuba_scene import MitsubaScene, to_mitsuba
+
+    if not isinstance(view_id, str) or not _VIEW_ID_RE.match(view_id):
+        raise ValueError(f"view_id must be a file-name-safe string ([A-Za-z0-9_.-], not starting with '.'), "
+                         f"got {view_id!r}")
+    if int(width) < 1 or int(height) < 1:
+        raise ValueError(f"width and height must be >= 1, got {width}×{height}")
+    if pt_spp < 0:
+        raise ValueError(f"pt_spp must be >= 0, got {pt_spp}")
+    width, height = int(width), int(height)
+    converted = scene_or_converted if isinstance(scene_or_converted, MitsubaScene) else to_mitsuba(scene_or_converted)
+
+    t0 = time.perf_counter()
+    dirs = pixel_directions(camera, width, height)
+    origin = np.asarray(camera.position, np.float64)
+    hits = _primary_hits(converted, origin, dirs)
+    raster_seconds = time.perf_counter() - t0
+
+    m = width * height
+    is_light = np.array([g.kind == "light" for g in converted.groups] + [False], bool)[hits.group]
+    cls = np.full(m, PIXEL_MISS, np.uint8)
+    facing = np.einsum("ij,ij->i", hits.n, dirs) < 0.0
+    cls[hits.valid] = PIXEL_QUERY
+    cls[hits.valid & ~hits.lambertian] = PIXEL_NON_LAMBERTIAN
+    cls[hits.valid & ~facing] = PIXEL_BACK_FACE
+    cls[hits.valid & is_light] = PIXEL_LIGHT
+    cand = np.flatnonzero(cls == PIXEL_QUERY)
+
+    est = estimate_irradiance(converted.mi_scene, hits.p[cand], hits.n[cand], target_rel_error=target_rel_error,
+                              min_spp=min_spp, max_spp=max_spp, seed=seed) if len(cand) else None
+    keep_local = np.asarray(est.valid, bool) if est is not None else np.zeros(0, bool)
+    cls[cand[~keep_local]] = PIXEL_REJECTED
+    kept = cand[keep_local]
+
+    irr = est.irradiance[keep_local].astype(np.float32) if est is not None else np.zeros((0, 3), np.float32)
+    err = est.stderr[keep_local].astype(np.float32) if est is not None else np.zeros((0, 3), np.float32)
+    spp = est.spp[keep_local].astype(np.uint32) if est is not None else np.zeros(0, np.uint32)
+    albedo_q = hits.albedo[kept]
+    queries = np.concatenate([hits.p[kept], hits.n[kept], albedo_q], axis=1).astype(np.float32)
+
+    def image(values: np.ndarray, rows: np.ndarray | None = None, channels: int = 3) -> np.ndarray:
+        out = np.zeros((m, channels) if channels > 1 else (m,), np.float32)
+        if rows is None:
+            out[:] = values.reshape(out.shape)
+        else:
+            out[rows] = values.reshape((len(rows),) + out.shape[1:])
+        return out.reshape((height, width, channels) if channels > 1 else (height, width))
+
+    beauty = hits.emission.copy()
+    beauty[kept] += albedo_q * irr.astype(np.float64) / math.pi
+    layers = {
+        "beauty": image(beauty),
+        "albedo": image(hits.albedo),
+        "normal": image(hits.n),
+        "position": image(hits.p),
+        "depth": image(hits.t, channels=1),
+        "emission": image(hits.emission),
+        "irradiance": image(irr, kept),
+        "stderr": image(err, kept),
+        "spp": image(spp.astype(np.float32), kept, channels=1),
+        "pixel_class": image(cls.astype(np.float32), channels=1),
+    }
+
+    pt_seed = _derived_seed(seed, 1)
+    pt_image, pt_seconds = (render_path_traced(converted, camera, width, height, pt_spp, pt_seed)
+                            if pt_spp > 0 else (None, 0.0))
+
+    ys, xs = np.divmod(kept, width)
+    reject_reason = est.reject_reason[~keep_local] if est is not None else np.zeros(0, np.uint8)
+    rejected = {name: int((reject_reason == code).sum()) for code, name in enumerate(REJECT_REASONS) if code}
+    counts = {"pixels": m, "hits": int(hits.valid.sum()),
+              **{f"pixels_{name}": int((cls == code).sum()) for code, name in enumerate(PIXEL_CLASSES)},
+              "query_candidates": int(len(cand)), "queries": int(len(kept)), "rejected": rejected}
+    rel = np.asarray(est.rel_error[keep_local], np.float64) if est is not None else np.zeros(0)
+    stats = {
+        "estimator": {"target_rel_error": float(target_rel_error), "min_spp": int(min_spp), "max_spp": int(max_spp),
+                      "seed": int(seed)},
+        "spp_min": int(spp.min()) if len(spp) else 0,
+        "spp_median": float(np.median(spp)) if len(spp) else 0.0,
+        "spp_mean": float(spp.mean()) if len(spp) else 0.0,
+        "spp_max": int(spp.max()) if len(spp) else 0,
+        "paths": int(est.paths) if est is not None else 0,
+        "rel_error_median": float(np.median(rel)) if len(rel) else 0.0,
+        "rounds": int(est.rounds) if est is not None else 0,
+        "seconds": {"raster": raster_seconds, "ground_truth": float(est.seconds) if est is not None else 0.0,
+                    "path_traced": pt_seconds},
+        "backend": converted.backend.to_dict(),
+    }
+    return ViewResult(view_id=view_id, camera=camera, width=width, height=height, queries=queries,
+                      px=xs.astype(np.uint32), py=ys.astype(np.uint32), irradiance=irr, stderr=err, spp=spp,
+                      pixel_class=cls.reshape(height, width), layers=layers, pt_image=pt_image,
+                      pt_spp=int(pt_spp), pt_seconds=float(pt_seconds), pt_seed=pt_seed, counts=counts,
+                      stats=stats)
+
+
+# --- analysis helper ----------------------------------------------------------------------------
+
+
+def interior_mask(result: ViewResult, plane_tolerance: float = 0.01, normal_dot: float = 0.999) -> np.ndarray:
+    """[H, W] bool: query pixels whose whole 3×3 neighbourhood is query pixels on the same plane.
+
+    Removes geometric edges (silhouettes, creases, light borders) where a pixel-centre value
+    and a pixel-area average differ; the image border is excluded. Same plane: every
+    neighbour's normal has dot > `normal_dot` with the pixel's and its position lies within
+    `plane_tolerance` metres of the pixel's tangent plane.
+    """
+    cls = result.pixel_class
+    pos = result.layers["position"].astype(np.float64)
+    nrm = result.layers["normal"].astype(np.float64)
+    h, w = cls.shape
+    ok = cls == PIXEL_QUERY
+    ok[0, :] = ok[-1, :] = False
+    ok[:, 0] = ok[:, -1] = False
+    centre_p, centre_n = pos[1:-1, 1:-1], nrm[1:-1, 1:-1]
+    inner = ok[1:-1, 1:-1].copy()
+    for dy in (-1, 0, 1):
+        for dx in (-1, 0, 1):
+            if dy == 0 and dx == 0:
+                continue
+            nb = (slice(1 + dy, h - 1 + dy), slice(1 + dx, w - 1 + dx))
+            same = cls[nb] == PIXEL_QUERY
+            same &= np.einsum("ijk,ijk->ij", nrm[nb], centre_n) > normal_dot
+            same &= np.abs(np.einsum("ijk,ijk->ij", pos[nb] - centre_p, centre_n)) < plane_tolerance
+            inner = inner & same
+    ok[1:-1, 1:-1] = inner
+    return ok
+
+
+# --- files --------------------------------------------------------------------------------------
+
+
+def view_file_names(view_id: str) -> dict[str, str]:
+    """Names (relative to the scene folder) of the files `write_view` writes for a view."""
+    return {"json": f"views/{view_id}.json", "exr": f"views/{view_id}.exr", "pt_exr": f"views/{view_id}_pt.exr",
+            "png": f"views/{view_id}.png", "pt_png": f"views/{view_id}_pt.png"}
+
+
+EXR_LAYERS: tuple[str, ...] = ("beauty", "albedo", "normal", "position", "depth", "emission", "irradiance",
+                               "stderr", "spp", "pixel_class")
+
+
+def write_view(folder: str | Path, result: ViewResult) -> dict[str, Path]:
+    """Write a view's files under ``folder/views/`` (names: `view_file_names`); returns the paths.
+
+    The JSON is written last, so a view whose JSON exists has all its files.
+    """
+    from gi_bench.dataset.atomic import atomic_write_text
+    from gi_bench.render.exr import channel_names, write_exr, write_png_preview
+
+    folder = Path(folder)
+    names = view_file_names(result.view_id)
+    (folder / "views").mkdir(parents=True, exist_ok=True)
+    paths = {k: folder / v for k, v in names.items()}
+    layers = {k: result.layers[k] for k in EXR_LAYERS if k in result.layers}
+    write_exr(paths["exr"], layers)
+    exposure = write_png_preview(paths["png"], result.layers["beauty"])
+    files = {"exr": names["exr"], "png": names["png"]}
+    if result.pt_image is not None:
+        write_exr(paths["pt_exr"], {"beauty": result.pt_image})
+        write_png_preview(paths["pt_png"], result.pt_image, exposure=exposure)
+        files.update(pt_exr=names["pt_exr"], pt_png=names["pt_png"])
+    else:
+        del paths["pt_exr"], paths["pt_png"]
+    record = {
+        "format_version": VIEW_FORMAT_VERSION,
+        "view_id": result.view_id,
+        "camera": {k: (list(v) if isinstance(v, tuple) else v) for k, v in dataclasses.asdict(result.camera).items()},
+        "resolution": {"width": result.width, "height": result.height},
+        "pixel_convention": ("pinhole, vertical fov; px = column from the left, py = row from the top; one ray "
+                             "through the pixel centre ((px + 0.5) / width, (py + 0.5) / height)"),
+        "pixel_classes": list(PIXEL_CLASSES),
+        "counts": result.counts,
+        "ground_truth": {k: v for k, v in result.stats.items() if k not in ("seconds", "backend")},
+        "path_traced": None if result.pt_image is None else {
+            "integrator": "path", "max_depth": PT_MAX_DEPTH, "sampler": "independent", "pixel_filter": "box",
+            "spp": result.pt_spp, "seed": result.pt_seed, "seconds": result.pt_seconds},
+        "seconds": result.stats.get("seconds", {}),
+        "backend": result.stats.get("backend", {}),
+        "files": files,
+        "exr_layers": {k: list(channel_names(k, 1 if v.ndim == 2 else v.shape[2])) for k, v in layers.items()},
+        "png_exposure": exposure,
+    }
+    atomic_write_text(paths["json"], json.dumps(record, indent=2, sort_keys=False) + "\n")
+    return paths

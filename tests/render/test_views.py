@@ -1,0 +1,286 @@
+"""Tests of gi_bench.render.views: camera placement, the view raster, and the tier test that the
+raster's ground truth, shaded, agrees with a conventional path-traced image of the same view.
+
+The raster and consistency tests use a hand-built box room (4 × 3 × 2.5 m, a block on the
+floor, a rect light under the ceiling, a one-sided panel seen from behind) whose surfaces,
+normals and albedos are known exactly. Camera tests use generated tiny/small scenes.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+
+import numpy as np
+import pytest
+from scipy.ndimage import uniform_filter
+
+from gi_bench.generators import generate_scene, scene_rng
+from gi_bench.render.exr import read_exr
+from gi_bench.render.mitsuba_scene import to_mitsuba
+from gi_bench.render.views import (
+    EYE_HEIGHT,
+    FOV_RANGE,
+    PIXEL_BACK_FACE,
+    PIXEL_CLASSES,
+    PIXEL_LIGHT,
+    PIXEL_MISS,
+    PIXEL_QUERY,
+    SOLID_CLEARANCE,
+    WALL_CLEARANCE,
+    interior_mask,
+    pixel_directions,
+    place_cameras,
+    render_path_traced,
+    render_view,
+    write_view,
+)
+from gi_bench.scene import Box, Camera, Light, Material, Mesh, Room, Scene
+
+# ---------------------------------------------------------------------------------------------
+# the box room
+
+ROOM = (4.0, 3.0, 2.5)
+ALBEDO = {"floor": (0.3, 0.4, 0.5), "wall": (0.7, 0.6, 0.5), "ceiling": (0.8, 0.8, 0.8),
+          "block": (0.5, 0.3, 0.2), "panel": (0.6, 0.6, 0.6)}
+LIGHT_RADIANCE = 20.0
+BLOCK_LO, BLOCK_HI = np.array([1.5, 1.8, 0.0]), np.array([2.5, 2.4, 0.8])
+CAMERA = Camera("test", position=(0.5, 0.4, 1.6), target=(3.2, 2.4, 1.55), fov_deg=62.0, room=0)
+W, H = 48, 32
+
+
+def _quad(name: str, material: str, origin, u, v) -> Mesh:
+    """The quad origin + [0,1]·u + [0,1]·v, facing cross(u, v)."""
+    o, u, v = (np.asarray(a, float) for a in (origin, u, v))
+    n = np.cross(u, v) / np.linalg.norm(np.cross(u, v))
+    return Mesh(name, np.array([o, o + u, o + u + v, o + v]), [[0, 1, 2], [0, 2, 3]], np.tile(n, (4, 1)),
+                material, category=material)
+
+
+def box_room() -> Scene:
+    X, Y, Z = ROOM
+    lo, d = BLOCK_LO, BLOCK_HI - BLOCK_LO
+    meshes = [
+        _quad("floor", "floor", (0, 0, 0), (X, 0, 0), (0, Y, 0)),
+        _quad("ceiling", "ceiling", (0, 0, Z), (0, Y, 0), (X, 0, 0)),
+        _quad("wall_y0", "wall", (0, 0, 0), (0, 0, Z), (X, 0, 0)),
+        _quad("wall_y1", "wall", (0, Y, 0), (X, 0, 0), (0, 0, Z)),
+        _quad("wall_x0", "wall", (0, 0, 0), (0, Y, 0), (0, 0, Z)),
+        _quad("wall_x1", "wall", (X, 0, 0), (0, 0, Z), (0, Y, 0)),
+        _quad("block_top", "block", (lo[0], lo[1], d[2]), (d[0], 0, 0), (0, d[1], 0)),
+        _quad("block_y0", "block", lo, (d[0], 0, 0), (0, 0, d[2])),
+        _quad("block_y1", "block", (lo[0], lo[1] + d[1], 0), (0, 0, d[2]), (d[0], 0, 0)),
+        _quad("block_x0", "block", lo, (0, 0, d[2]), (0, d[1], 0)),
+        _quad("block_x1", "block", (lo[0] + d[0], lo[1], 0), (0, d[1], 0), (0, 0, d[2])),
+        # one-sided, in the air, facing +x: the camera sees its back
+        _quad("panel", "panel", (3.0, 0.5, 1.2), (0, 0.5, 0), (0, 0, 0.5)),
+    ]
+    tr = np.eye(4)
+    tr[:3, 3] = (2.0, 1.5, Z - 0.05)
+    light = Light("ceiling_light", "rect", tr, intensity=LIGHT_RADIANCE, width=1.0, height=0.6, room=0)
+    return Scene(meshes=meshes, materials={k: Material(k, albedo=v) for k, v in ALBEDO.items()}, lights=[light],
+                 rooms=[Room(0, 0.0, 0.0, X, Y, 0.0, Z)], solids=[Box(tuple((lo + BLOCK_HI) / 2), tuple(d / 2))],
+                 metadata={"name": "box_room"})
+
+
+def _planes() -> list[tuple[np.ndarray, int, float, np.ndarray, np.ndarray, tuple]]:
+    """(normal, axis, coordinate, lo, hi, albedo) of every query surface of the box room."""
+    X, Y, Z = ROOM
+    lo, hi = BLOCK_LO, BLOCK_HI
+    e = np.eye(3)
+    out = [(e[2], 2, 0.0, (0, 0, 0), (X, Y, 0), "floor"), (-e[2], 2, Z, (0, 0, Z), (X, Y, Z), "ceiling"),
+           (e[1], 1, 0.0, (0, 0, 0), (X, 0, Z), "wall"), (-e[1], 1, Y, (0, Y, 0), (X, Y, Z), "wall"),
+           (e[0], 0, 0.0, (0, 0, 0), (0, Y, Z), "wall"), (-e[0], 0, X, (X, 0, 0), (X, Y, Z), "wall"),
+           (e[2], 2, hi[2], (lo[0], lo[1], hi[2]), hi, "block"), (-e[1], 1, lo[1], lo, (hi[0], lo[1], hi[2]), "block"),
+           (e[1], 1, hi[1], (lo[0], hi[1], 0), hi, "block"), (-e[0], 0, lo[0], lo, (lo[0], hi[1], hi[2]), "block"),
+           (e[0], 0, hi[0], (hi[0], lo[1], 0), hi, "block")]
+    return [(n, a, c, np.asarray(lo_, float), np.asarray(hi_, float), ALBEDO[m]) for n, a, c, lo_, hi_, m in out]
+
+
+@pytest.fixture(scope="module")
+def converted():
+    return to_mitsuba(box_room())
+
+
+# ---------------------------------------------------------------------------------------------
+# cameras
+
+SCENES = [("tiny", 0, i) for i in range(4)] + [("small", 0, i) for i in range(3)]
+
+
+def _shell(n: int = 48) -> np.ndarray:
+    k = np.arange(n) + 0.5
+    z = 1 - 2 * k / n
+    phi = k * math.pi * (3 - math.sqrt(5))
+    return np.stack([np.sqrt(1 - z * z) * np.cos(phi), np.sqrt(1 - z * z) * np.sin(phi), z], 1)
+
+
+@pytest.mark.parametrize("preset, seed, index", SCENES)
+def test_cameras_are_valid(preset, seed, index):
+    scene = generate_scene(preset, seed, index)
+    cams = place_cameras(scene, 4, scene_rng(preset, seed, index, "cameras"))
+    assert len(cams) == 4
+    lit = {r.index for r in scene.rooms if r.lights_on}
+    # independent of the placement code: probe every solid's own `contains` around the camera
+    probes = np.concatenate([np.zeros((1, 3))] + [r * _shell() for r in (0.1, 0.2, SOLID_CLEARANCE - 0.005)])
+    for cam in cams:
+        room = scene.rooms[cam.room]
+        x, y, z = cam.position
+        assert cam.room in lit
+        assert room.x0 + WALL_CLEARANCE <= x <= room.x1 - WALL_CLEARANCE
+        assert room.y0 + WALL_CLEARANCE <= y <= room.y1 - WALL_CLEARANCE
+        assert EYE_HEIGHT[0] - 1e-9 <= z - room.floor_z <= EYE_HEIGHT[1] + 1e-9 and z < room.ceiling_z
+        assert FOV_RANGE[0] <= cam.fov_deg <= FOV_RANGE[1]
+        pts = np.asarray(cam.position) + probes
+        for solid in scene.solids:
+            assert not solid.contains(pts).any(), f"camera {cam.name} within {SOLID_CLEARANCE} m of {solid}"
+        view = np.asarray(cam.target) - np.asarray(cam.position)
+        pitch = math.degrees(math.atan2(-view[2], np.hypot(view[0], view[1])))
+        assert 3.0 <= pitch <= 30.0  # slightly downward
+        assert np.hypot(view[0], view[1]) >= 1.0  # looking across the room, not at a wall up close
+
+
+def test_cameras_are_deterministic():
+    scene = generate_scene("tiny", 0, 3)
+    a = place_cameras(scene, 5, scene_rng("tiny", 0, 3, "cameras"))
+    b = place_cameras(scene, 5, scene_rng("tiny", 0, 3, "cameras"))
+    c = place_cameras(scene, 5, np.random.default_rng(12345))
+    assert a == b
+    assert a != c
+    assert len({cam.position for cam in a}) == 5
+
+
+def test_cameras_raise_when_no_spot():
+    scene = box_room()
+    scene.solids.append(Box((2.0, 1.5, 1.25), (2.0, 1.5, 1.25)))  # the whole room is solid
+    with pytest.raises(ValueError, match="box_room"):
+        place_cameras(scene, 1, np.random.default_rng(0))
+    low = box_room()
+    low.rooms[0].ceiling_z = 1.6  # no eye height below the ceiling
+    with pytest.raises(ValueError, match="no valid camera spot"):
+        place_cameras(low, 1, np.random.default_rng(0))
+    assert place_cameras(box_room(), 0, np.random.default_rng(0)) == []
+
+
+# ---------------------------------------------------------------------------------------------
+# raster
+
+
+def test_raster_on_known_surfaces():
+    r = render_view(box_room(), CAMERA, W, H, view_id="raster", target_rel_error=0.2, min_spp=8, max_spp=64,
+                    pt_spp=0)
+    cls = r.pixel_class
+    assert cls.shape == (H, W)
+    counts = np.bincount(cls.ravel(), minlength=len(PIXEL_CLASSES))
+    assert counts[PIXEL_MISS] == 0  # closed room
+    assert counts[PIXEL_LIGHT] > 10 and counts[PIXEL_BACK_FACE] > 10 and counts[PIXEL_QUERY] > W * H // 2
+    assert r.counts["pixels"] == W * H and sum(r.counts[f"pixels_{c}"] for c in PIXEL_CLASSES) == W * H
+    assert r.hit_mask.all() and r.query_mask.sum() == len(r.queries)
+
+    # px / py: unique, in range, exactly the query pixels, row-major order
+    assert r.queries.shape == (len(r.px), 9) and r.queries.dtype == np.float32
+    flat = r.py.astype(np.int64) * W + r.px
+    assert (np.diff(flat) > 0).all() and r.px.max() < W and r.py.max() < H
+    assert (cls[r.py, r.px] == PIXEL_QUERY).all()
+
+    pos, nrm, alb = (r.queries[:, k:k + 3].astype(np.float64) for k in (0, 3, 6))
+    np.testing.assert_array_equal(r.layers["position"][r.py, r.px], r.queries[:, :3])
+    dirs = pixel_directions(CAMERA, W, H)[flat]
+    depth = r.layers["depth"][r.py, r.px].astype(np.float64)
+    origin = np.asarray(CAMERA.position)
+    np.testing.assert_allclose(pos, origin + depth[:, None] * dirs, atol=2e-5)
+    np.testing.assert_allclose(np.linalg.norm(pos - origin, axis=1), depth, rtol=1e-5)
+    assert (np.einsum("ij,ij->i", nrm, dirs) < 0).all()  # normals face the camera
+
+    # every point lies on exactly the known surface, with its normal and albedo
+    matched = np.zeros(len(pos), bool)
+    for normal, axis, coord, lo, hi, albedo in _planes():
+        on = ((np.abs(pos[:, axis] - coord) < 1e-4) & (nrm @ normal > 0.99999)
+              & (pos >= lo - 1e-4).all(1) & (pos <= hi + 1e-4).all(1))
+        np.testing.assert_allclose(nrm[on], np.tile(normal, (on.sum(), 1)), atol=1e-6)
+        np.testing.assert_allclose(alb[on], np.tile(albedo, (on.sum(), 1)), atol=1e-6)
+        matched |= on
+    assert matched.all(), f"{(~matched).sum()} query points on no known surface"
+    assert np.array_equal(r.layers["albedo"][r.py, r.px], r.queries[:, 6:9])
+
+    # light pixels show the light's radiance; back faces show nothing; ground truth is finite
+    light = cls == PIXEL_LIGHT
+    np.testing.assert_allclose(r.layers["emission"][light], LIGHT_RADIANCE, rtol=1e-6)
+    np.testing.assert_allclose(r.beauty[light], LIGHT_RADIANCE, rtol=1e-6)
+    assert (r.beauty[cls == PIXEL_BACK_FACE] == 0).all()
+    assert np.isfinite(r.irradiance).all() and (r.irradiance > 0).all() and (r.spp >= 8).all()
+    shaded = alb * r.irradiance / math.pi
+    np.testing.assert_allclose(r.beauty[r.py, r.px], shaded, rtol=1e-5)
+
+
+# ---------------------------------------------------------------------------------------------
+# consistency with mi.render (tier test)
+
+
+def _z_scores(r, second: np.ndarray, mask: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Per-pixel, per-channel z of (shaded ground truth − mean of two mi.render images) on `mask`.
+
+    The path-traced image's per-pixel variance is estimated from the two renders,
+    Var(single) ≈ (a − b)² / 2, averaged over the 5×5 masked neighbourhood (one difference is a
+    1-dof estimate; 25 make it nearly exact); the mean of two has half of it.
+    """
+    a, b = r.pt_image.astype(np.float64), second.astype(np.float64)
+    w = mask[..., None].astype(np.float64)
+    var_single = uniform_filter((a - b) ** 2 * w, (5, 5, 1)) / np.maximum(uniform_filter(w, (5, 5, 1)), 1e-12) / 2
+    se_shaded = r.layers["stderr"].astype(np.float64) * r.layers["albedo"] / math.pi
+    pt = 0.5 * (a + b)
+    z = (r.beauty[mask] - pt[mask]) / np.sqrt(se_shaded[mask] ** 2 + var_single[mask] / 2)
+    return z, pt
+
+
+@pytest.mark.parametrize("mode", ["fixed", "adaptive"])
+def test_raster_ground_truth_matches_path_traced_image(converted, mode):
+    spp = {"min_spp": 256, "max_spp": 256} if mode == "fixed" else {"min_spp": 32, "max_spp": 4096}
+    r = render_view(converted, CAMERA, W, H, view_id="consistency", target_rel_error=0.05, seed=1, pt_spp=256, **spp)
+    second, _ = render_path_traced(converted, CAMERA, W, H, 256, seed=r.pt_seed + 1)
+    mask = interior_mask(r)
+    assert mask.sum() > 0.5 * W * H  # the edge mask keeps most of the image
+    z, pt = _z_scores(r, second, mask)
+    assert np.isfinite(z).all()
+    # means over the mask agree within 2 % per channel
+    np.testing.assert_allclose(r.beauty[mask].mean(0), pt[mask].mean(0), rtol=0.02)
+    # per-pixel agreement within the noise of both. Fixed spp is unbiased: mean z ≈ 0. The
+    # adaptive rule stops early on runs that have not met their rare large samples (a known
+    # bias of ≈ −0.07 × target on luminance, estimator docs), which a 950-pixel mean sees.
+    assert (np.abs(z.mean(0)) < 0.2).all() if mode == "fixed" else (np.abs(z.mean(0)) < 0.45).all()
+    assert ((z.std(0) > 0.85) & (z.std(0) < 1.25)).all()  # error bars neither too small nor too large
+    assert (np.abs(z) > 4).mean() < 0.01
+    # light-prim interiors: the path tracer sees exactly the emitted radiance; back faces are black
+    light = (uniform_filter((r.pixel_class == PIXEL_LIGHT).astype(float), 3) > 0.999)
+    assert light.sum() > 4
+    np.testing.assert_allclose(r.pt_image[light], LIGHT_RADIANCE, rtol=1e-4)
+    back = (uniform_filter((r.pixel_class == PIXEL_BACK_FACE).astype(float), 3) > 0.999)
+    assert back.sum() > 4 and (r.pt_image[back] == 0).all()
+    assert r.pt_spp == 256 and r.pt_seconds > 0
+
+
+# ---------------------------------------------------------------------------------------------
+# files
+
+
+def test_write_view_on_generated_scene(tmp_path):
+    scene = generate_scene("tiny", 0, 1)
+    cam = place_cameras(scene, 1, scene_rng("tiny", 0, 1, "cameras"))[0]
+    r = render_view(scene, cam, 24, 16, view_id="view_000", target_rel_error=0.2, min_spp=8, max_spp=64, pt_spp=4)
+    assert r.counts["queries"] > 0.5 * 24 * 16
+    paths = write_view(tmp_path, r)
+    names = sorted(p.name for p in (tmp_path / "views").iterdir())
+    assert names == ["view_000.exr", "view_000.json", "view_000.png", "view_000_pt.exr", "view_000_pt.png"]
+    record = json.loads(paths["json"].read_text())
+    assert record["resolution"] == {"width": 24, "height": 16}
+    assert record["camera"]["position"] == list(cam.position) and record["camera"]["fov_deg"] == cam.fov_deg
+    assert record["counts"]["queries"] == len(r.queries)
+    assert record["path_traced"]["spp"] == 4 and record["path_traced"]["seconds"] > 0
+    assert record["files"]["exr"] == "views/view_000.exr"
+    layers = read_exr(paths["exr"])
+    assert {"beauty", "albedo", "normal", "position", "depth", "irradiance", "stderr"} <= set(layers)
+    for name, a in layers.items():
+        np.testing.assert_array_equal(a, r.layers[name])
+    np.testing.assert_array_equal(read_exr(paths["pt_exr"])["beauty"], r.pt_image)
+    with pytest.raises(ValueError, match="view_id"):
+        render_view(scene, cam, 4, 4, view_id="../evil", pt_spp=0)
