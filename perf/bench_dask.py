@@ -20,13 +20,15 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from _common import emit, machine  # noqa: E402
 
+EXTRA: list[str] = []  # extra `gi-bench generate` flags (e.g. --no-references)
+
 
 def run(preset: str, scenes: int, workers: int, executor: str) -> float:
     exe = Path(sys.executable).with_name("gi-bench")
     with tempfile.TemporaryDirectory() as tmp:
         t0 = time.perf_counter()
         subprocess.run([str(exe), "generate", "--out", str(Path(tmp) / "d"), "--preset", preset,
-                        "--num-scenes", str(scenes), "--workers", str(workers), "--executor", executor],
+                        "--num-scenes", str(scenes), *EXTRA, "--workers", str(workers), "--executor", executor],
                        check=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
                        env={**os.environ, "OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1"})
         return time.perf_counter() - t0
@@ -36,9 +38,14 @@ def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--preset", default="small")
     ap.add_argument("--scenes", type=int, default=16)
+    ap.add_argument("--no-references", action="store_true", default=False,
+                    help="time generation without the Mitsuba references")
+    ap.add_argument("--references", dest="no_references", action="store_false")
     ap.add_argument("--repeat", type=int, default=2)
     ap.add_argument("--no-local", action="store_true", help="skip the local-executor baseline")
     args = ap.parse_args()
+    if args.no_references:
+        EXTRA.append("--no-references")
     one, two, local = [], [], []
     for _ in range(args.repeat):  # interleave so drift on a noisy machine hits all
         one.append(run(args.preset, args.scenes, 1, "dask"))

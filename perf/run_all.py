@@ -17,7 +17,8 @@ HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE))
 from _common import machine  # noqa: E402
 
-BEGIN, END = "<!-- generated:issue2:begin -->", "<!-- generated:issue2:end -->"
+BLOCKS = {"issue2": ("<!-- generated:issue2:begin -->", "<!-- generated:issue2:end -->"),
+          "issue3": ("<!-- generated:issue3:begin -->", "<!-- generated:issue3:end -->")}
 
 
 def bench(script: str, *args: str) -> dict:
@@ -30,10 +31,62 @@ def bench(script: str, *args: str) -> dict:
     return json.loads(lines[-1][len("RESULT "):])
 
 
+def write_block(name: str, rows: list, note: str) -> None:
+    begin, end = BLOCKS[name]
+    stamp = dt.datetime.now(dt.UTC).strftime("%Y-%m-%d %H:%M UTC")
+    table = [f"Measured {stamp} on {machine()} ({note}).", "",
+             "| benchmark | target | measured | met |", "|---|---|---|---|"]
+    table += [f"| {a} | {b} | {c} | {('yes' if ok else '**no**') if b not in ('none', 'measure') else '–'} |"
+              for a, b, c, ok in rows]
+    block = "\n".join([begin, *table, end])
+    path = HERE / "RESULTS.md"
+    text = path.read_text() if path.exists() else "# Performance results\n"
+    if begin in text:
+        text = text[: text.index(begin)] + block + text[text.index(end) + len(end):]
+    else:
+        text = text.rstrip() + "\n\n" + block + "\n"
+    path.write_text(text)
+    print(block)
+
+
+def issue3(quick: bool) -> None:
+    est = bench("bench_estimator.py", "--repeat", "3")
+    adaptive = bench("bench_adaptive.py")
+    cost = bench("bench_reference_cost.py", "--subset", "16384" if quick else "32768")
+    dask = bench("bench_dask.py", "--preset", "tiny", "--scenes", "16", "--repeat", "1" if quick else "2",
+                 "--no-local")
+    sc = cost["scenes"][0]
+    rows = [
+        ("query-point estimator paths/s vs `mi.render` paths/s (same scene, equal spp)", "≥ 0.9×",
+         f"{est['ratio']:.2f}× ({est['estimator_paths_per_s'] / 1e6:.2f} vs {est['render_paths_per_s'] / 1e6:.2f} "
+         f"M paths/s, {est['res']}² × {est['spp']} spp, median of {est['repeat']})", est["ratio"] >= 0.9),
+        ("adaptive vs fixed spp: samples for the same 95th-percentile relative error", "≥ 2× fewer",
+         f"{adaptive['ratio']:.2f}× ({adaptive['samples_adaptive']:,} vs {adaptive['samples_fixed']:,} samples; "
+         f"e95 {adaptive['e95_adaptive']:.3f} adaptive vs {adaptive['e95_fixed']:.3f} at {adaptive['fixed_spp']} "
+         f"fixed spp; `{adaptive['preset']}` scene {adaptive['index']}, {adaptive['points']} points, "
+         f"target {adaptive['target']})", adaptive["ratio"] >= 2.0),
+        ("`paper` scene references (2,097,152 queries, 2 % target, 32–4096 spp), no views", "measure",
+         f"{sc['seconds']:.0f} s for a random {cost['subset']:,}-query subset ({sc['samples']:,} samples, "
+         f"{sc['paths_per_s'] / 1e6:.2f} M paths/s, median spp {sc['spp_median']:.0f}, p95 rel. error "
+         f"{100 * sc['rel_error_p95']:.1f} %) → projected {cost['projected_s_per_scene'] / 3600:.1f} h per scene, "
+         f"{cost['projected_machine_hours_14k']:,.0f} machine-hours = {cost['projected_core_hours_14k']:,.0f} "
+         f"core-hours for 14,000 scenes", True),
+        ("`--executor dask`: 2 single-threaded workers vs 1 (`tiny`, references on)", "≥ 1.7×",
+         f"{dask['speedup']:.2f}× ({dask['median_dask_1_worker_s']:.1f} s vs {dask['median_dask_2_workers_s']:.1f} s, "
+         f"{dask['scenes']} scenes, median of {dask['repeat']})", dask["speedup"] >= 1.7),
+    ]
+    write_block("issue3", rows, f"`python perf/run_all.py{' --quick' if quick else ''}`")
+
+
 def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--quick", action="store_true", help="fewer repeats")
+    ap.add_argument("--only", choices=list(BLOCKS), help="run one issue's benchmarks")
     args = ap.parse_args()
+    if args.only != "issue2":
+        issue3(args.quick)
+    if args.only == "issue3":
+        return
     n = "2" if args.quick else "5"
     tiny = bench("bench_scene.py", "--preset", "tiny", "--scenes", n)
     mega = bench("bench_scene.py", "--preset", "mega", "--scenes", "1" if args.quick else "3")
@@ -57,7 +110,7 @@ def main() -> None:
         ("`paper` point sets: 20k scene points + 2,097,152 queries", "≤ 10 s",
          f"{points['median_s']:.2f} s median of {points['scenes']} (max {points['max_s']:.2f} s)",
          points["median_s"] <= 10.0),
-        ("`--workers 2` throughput vs 1 worker", "≥ 1.7×",
+        ("`--workers 2` throughput vs 1 worker (generation without references)", "≥ 1.7×",
          f"{workers['speedup']:.2f}× ({workers['median_1_worker_s']:.1f} s vs {workers['median_2_workers_s']:.1f} s, "
          f"{workers['scenes']} `{workers['preset']}` scenes, median of {workers['repeat']})",
          workers["speedup"] >= 1.7),
@@ -66,19 +119,7 @@ def main() -> None:
          f"{workers_small['median_2_workers_s']:.1f} s, {workers_small['scenes']} `small` scenes: worker start-up "
          "dominates)", True),
     ]
-    stamp = dt.datetime.now(dt.UTC).strftime("%Y-%m-%d %H:%M UTC")
-    table = [f"Measured {stamp} on {machine()} (`python perf/run_all.py{' --quick' if args.quick else ''}`).", "",
-             "| benchmark | target | measured | met |", "|---|---|---|---|"]
-    table += [f"| {a} | {b} | {c} | {('yes' if ok else '**no**') if b != 'none' else '–'} |" for a, b, c, ok in rows]
-    block = "\n".join([BEGIN, *table, END])
-    path = HERE / "RESULTS.md"
-    text = path.read_text() if path.exists() else "# Performance results\n\n## Issue 2: generator\n\n"
-    if BEGIN in text:
-        text = text[: text.index(BEGIN)] + block + text[text.index(END) + len(END):]
-    else:
-        text = text.rstrip() + "\n\n" + block + "\n"
-    path.write_text(text)
-    print(block)
+    write_block("issue2", rows, f"`python perf/run_all.py{' --quick' if args.quick else ''}`")
 
 
 if __name__ == "__main__":
