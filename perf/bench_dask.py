@@ -20,6 +20,8 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from _common import emit, machine  # noqa: E402
 
+# every worker single-threaded, Dr.Jit (Mitsuba) included, as the targets are stated
+SINGLE_THREADED = {**os.environ, "OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1", "GI_BENCH_RENDER_THREADS": "1"}
 EXTRA: list[str] = []  # extra `gi-bench generate` flags (e.g. --no-references)
 
 
@@ -30,7 +32,7 @@ def run(preset: str, scenes: int, workers: int, executor: str) -> float:
         subprocess.run([str(exe), "generate", "--out", str(Path(tmp) / "d"), "--preset", preset,
                         "--num-scenes", str(scenes), *EXTRA, "--workers", str(workers), "--executor", executor],
                        check=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
-                       env={**os.environ, "OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1"})
+                       env=SINGLE_THREADED)
         return time.perf_counter() - t0
 
 

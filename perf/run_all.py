@@ -71,7 +71,7 @@ def issue3(quick: bool) -> None:
          f"{100 * sc['rel_error_p95']:.1f} %) → projected {cost['projected_s_per_scene'] / 3600:.1f} h per scene, "
          f"{cost['projected_machine_hours_14k']:,.0f} machine-hours = {cost['projected_core_hours_14k']:,.0f} "
          f"core-hours for 14,000 scenes", True),
-        ("`--executor dask`: 2 single-threaded workers vs 1 (`tiny`, references on)", "≥ 1.7×",
+        ("`--executor dask`: 2 single-threaded workers (Dr.Jit too) vs 1 (`tiny`, references on)", "≥ 1.7×",
          f"{dask['speedup']:.2f}× ({dask['median_dask_1_worker_s']:.1f} s vs {dask['median_dask_2_workers_s']:.1f} s, "
          f"{dask['scenes']} scenes, median of {dask['repeat']})", dask["speedup"] >= 1.7),
     ]
@@ -93,7 +93,7 @@ def main() -> None:
     points = bench("bench_points.py", "--scenes", "1" if args.quick else "3")
     # throughput is a steady-state figure: `paper` scenes (~3 s each) dwarf the ~1 s start-up of
     # a worker process; the `small` row shows the start-up-bound case for comparison
-    workers = bench("bench_workers.py", "--preset", "paper", "--scenes", "8", "--repeat", "1" if args.quick else "3")
+    workers = bench("bench_workers.py", "--preset", "paper", "--scenes", "16", "--repeat", "1" if args.quick else "2")
     workers_small = bench("bench_workers.py", "--preset", "small", "--scenes", "8", "--repeat", "1")
     rows = [
         ("`tiny` scene: generate + write + sample", "≤ 2 s",

@@ -40,6 +40,20 @@ THREAD_ENV_VARS: tuple[str, ...] = (
     "NUMEXPR_NUM_THREADS",
 )
 
+# Dr.Jit (Mitsuba) runs its own thread pool; workers get cores // workers threads each, so
+# workers × threads per worker equals the machine's cores and nothing is oversubscribed.
+RENDER_THREADS_ENV = "GI_BENCH_RENDER_THREADS"
+
+
+def render_threads(workers: int) -> int:
+    """Dr.Jit threads per worker: cores // workers, or GI_BENCH_RENDER_THREADS when the
+    caller set it (e.g. 1 to compare single-threaded workers)."""
+    given = os.environ.get(RENDER_THREADS_ENV, "")
+    if given.isdigit() and int(given) > 0:
+        return int(given)
+    return max(1, (os.cpu_count() or 1) // max(1, int(workers)))
+
+
 # Set in worker processes: the pid of the process that started the worker. Tasks compare
 # it with os.getppid() before committing their output, so a worker whose parent died
 # (e.g. SIGKILL on a platform without PDEATHSIG) does not keep publishing results.
@@ -51,10 +65,11 @@ def parent_alive() -> bool:
     return _PARENT_PID is None or os.getppid() == _PARENT_PID
 
 
-def _init_worker(parent_pid: int) -> None:
+def _init_worker(parent_pid: int, threads: int = 1) -> None:
     global _PARENT_PID
     for name in THREAD_ENV_VARS:
         os.environ[name] = "1"
+    os.environ[RENDER_THREADS_ENV] = str(threads)
     if sys.platform.startswith("linux"):
         try:
             import ctypes
@@ -115,7 +130,7 @@ class LocalExecutor(Executor):
                 max_workers=self.workers,
                 mp_context=multiprocessing.get_context("spawn"),
                 initializer=_init_worker,
-                initargs=(os.getpid(),),
+                initargs=(os.getpid(), render_threads(self.workers)),
             )
         return self._pool
 
@@ -330,6 +345,7 @@ class DaskExecutor(Executor):
         from gi_bench.errors import GiBenchError
 
         one = {name: "1" for name in THREAD_ENV_VARS}
+        one[RENDER_THREADS_ENV] = str(render_threads(self.workers))
         pre_spawn = {**dask.config.get("distributed.nanny.pre-spawn-environ", {}), **one}
         with _SingleThreadedEnviron(), dask.config.set({"distributed.nanny.pre-spawn-environ": pre_spawn}), \
                 _SigintHeldBack():

@@ -138,6 +138,9 @@ def load_mitsuba(prefer: str = "auto"):
             raise RenderBackendError(f"Mitsuba's LLVM backend cannot start with {path} ({source}); {FIX_HINT}")
         mi.set_variant("llvm_ad_rgb")
         device = f"cpu: {_cpu_name()}"
+    wanted = os.environ.get("GI_BENCH_RENDER_THREADS")  # set by gi-bench's executors for their workers
+    if wanted and wanted.isdigit() and int(wanted) > 0 and hasattr(dr, "set_thread_count"):
+        dr.set_thread_count(int(wanted))
     threads = int(dr.thread_count()) if hasattr(dr, "thread_count") else os.cpu_count() or 1
     info = BackendInfo(variant=mi.variant(), mitsuba_version=mi.__version__, drjit_version=dr.__version__,
                        device=device, libllvm=os.environ.get("DRJIT_LIBLLVM_PATH"), libllvm_source=source,

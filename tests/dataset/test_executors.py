@@ -4,7 +4,7 @@ import os
 
 import pytest
 
-from gi_bench.dataset.executors import THREAD_ENV_VARS, LocalExecutor, make_executor
+from gi_bench.dataset.executors import RENDER_THREADS_ENV, THREAD_ENV_VARS, LocalExecutor, make_executor, render_threads
 from gi_bench.errors import UsageError
 
 
@@ -39,3 +39,19 @@ def test_registry():
         make_executor("locl", 1)
     with pytest.raises(ValueError):
         LocalExecutor(0)
+
+
+def _render_threads_in_worker():
+    from gi_bench.render.backend import load_mitsuba
+
+    return os.environ.get(RENDER_THREADS_ENV), load_mitsuba()[2].threads
+
+
+@pytest.mark.parametrize("workers", [1, 2])
+def test_workers_share_the_cores_with_mitsuba(workers):
+    # regression: Dr.Jit's pool took every core in every worker, so 2 workers were no faster than 1
+    expected = render_threads(workers)
+    assert expected == max(1, (os.cpu_count() or 1) // workers)
+    with LocalExecutor(workers=workers) as ex:
+        out = [result for _, result in ex.map_unordered(_render_threads_in_worker, [()] * workers)]
+    assert all(env == str(expected) and threads == expected for env, threads in out), out
