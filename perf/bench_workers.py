@@ -19,7 +19,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from _common import emit  # noqa: E402
 
 # every worker single-threaded, Dr.Jit (Mitsuba) included, as the targets are stated
-SINGLE_THREADED = {**os.environ, "OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1", "GI_BENCH_RENDER_THREADS": "1"}
+SINGLE_THREADED = {**os.environ, "OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1",
+                   "GI_BENCH_THREADS_PER_WORKER": "1"}
 EXTRA: list[str] = []  # extra `gi-bench generate` flags (e.g. --no-references)
 
 

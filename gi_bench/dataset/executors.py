@@ -45,10 +45,14 @@ THREAD_ENV_VARS: tuple[str, ...] = (
 RENDER_THREADS_ENV = "GI_BENCH_RENDER_THREADS"
 
 
+# A user's override of the threads per worker (e.g. 1 to compare single-threaded workers).
+# Distinct from RENDER_THREADS_ENV, which Dask's nanny may leave set in the parent process.
+THREADS_PER_WORKER_ENV = "GI_BENCH_THREADS_PER_WORKER"
+
+
 def render_threads(workers: int) -> int:
-    """Dr.Jit threads per worker: cores // workers, or GI_BENCH_RENDER_THREADS when the
-    caller set it (e.g. 1 to compare single-threaded workers)."""
-    given = os.environ.get(RENDER_THREADS_ENV, "")
+    """Dr.Jit threads per worker: cores // workers, or GI_BENCH_THREADS_PER_WORKER when set."""
+    given = os.environ.get(THREADS_PER_WORKER_ENV, "")
     if given.isdigit() and int(given) > 0:
         return int(given)
     return max(1, (os.cpu_count() or 1) // max(1, int(workers)))

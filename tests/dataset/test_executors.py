@@ -48,10 +48,19 @@ def _render_threads_in_worker():
 
 
 @pytest.mark.parametrize("workers", [1, 2])
-def test_workers_share_the_cores_with_mitsuba(workers):
+def test_workers_share_the_cores_with_mitsuba(workers, monkeypatch):
     # regression: Dr.Jit's pool took every core in every worker, so 2 workers were no faster than 1
+    monkeypatch.delenv("GI_BENCH_THREADS_PER_WORKER", raising=False)
     expected = render_threads(workers)
     assert expected == max(1, (os.cpu_count() or 1) // workers)
     with LocalExecutor(workers=workers) as ex:
         out = [result for _, result in ex.map_unordered(_render_threads_in_worker, [()] * workers)]
     assert all(env == str(expected) and threads == expected for env, threads in out), out
+
+
+def test_threads_per_worker_override(monkeypatch):
+    monkeypatch.setenv("GI_BENCH_THREADS_PER_WORKER", "1")
+    assert render_threads(1) == 1
+    monkeypatch.setenv(RENDER_THREADS_ENV, "7")  # what Dask's nanny may leave behind: ignored
+    monkeypatch.delenv("GI_BENCH_THREADS_PER_WORKER")
+    assert render_threads(1) == max(1, os.cpu_count() or 1)
