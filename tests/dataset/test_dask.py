@@ -19,31 +19,20 @@ import pytest
 
 distributed = pytest.importorskip("distributed")
 
-from gi_bench.dataset.atomic import sha256_file  # noqa: E402
 from gi_bench.dataset.executors import THREAD_ENV_VARS, DaskExecutor, check_dask_address  # noqa: E402
 from gi_bench.dataset.layout import GROUND_TRUTH_NAME, SCENE_FILES, DatasetLayout  # noqa: E402
 from gi_bench.dataset.manifest import RunLog  # noqa: E402
 
+from .helpers import GI, gi, scene_hashes, scratch  # noqa: E402
+
 N = 6  # tiny: train 0..3, val 1000000, test 1100000
-SCRIPT = Path(sys.executable).with_name("gi-bench")
-GI = [str(SCRIPT)] if SCRIPT.exists() else [sys.executable, "-m", "gi_bench.cli"]
 FAST_CONNECT = {**os.environ, "DASK_DISTRIBUTED__COMM__TIMEOUTS__CONNECT": "3s"}
 
 
-def gi(*args, timeout=120, **kw) -> subprocess.CompletedProcess:
-    return subprocess.run([*GI, *map(str, args)], capture_output=True, text=True, timeout=timeout, **kw)
 
 
-def scene_hashes(root: Path) -> dict[str, str]:
-    out = {}
-    for sid in DatasetLayout(root).complete_scene_names():
-        for p in sorted((root / "scenes" / sid).iterdir()):
-            out[f"scenes/{sid}/{p.name}"] = sha256_file(p)
-    return out
 
 
-def scratch(root: Path) -> list[str]:
-    return [p.name for p in DatasetLayout(root).scratch_entries()]
 
 
 def one_error_line(r: subprocess.CompletedProcess) -> str:

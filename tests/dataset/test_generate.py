@@ -15,7 +15,6 @@ import shutil
 import signal
 import struct
 import subprocess
-import sys
 import termios
 import time
 from pathlib import Path
@@ -26,28 +25,15 @@ from gi_bench.dataset.atomic import DirectoryLock
 from gi_bench.dataset.layout import GROUND_TRUTH_NAME, LOCK_NAME, SCENE_FILES, DatasetLayout
 from gi_bench.dataset.manifest import Manifest, RunLog, SceneMeta
 
+from .helpers import GI, gi, scene_hashes, scratch
+
 REF_SCENES = 6  # tiny: train 0..3, val 1000000, test 1100000
-SCRIPT = Path(sys.executable).with_name("gi-bench")
-GI = [str(SCRIPT)] if SCRIPT.exists() else [sys.executable, "-m", "gi_bench.cli"]
 
 
-def gi(*args, timeout=120, **kw) -> subprocess.CompletedProcess:
-    return subprocess.run([*GI, *map(str, args)], capture_output=True, text=True, timeout=timeout, **kw)
 
 
-def scene_hashes(root: Path) -> dict[str, str]:
-    """sha256 of every file in every complete (non-dot) scene folder."""
-    from gi_bench.dataset.atomic import sha256_file
-
-    out = {}
-    for sid in DatasetLayout(root).complete_scene_names():
-        for p in sorted((root / "scenes" / sid).iterdir()):
-            out[f"scenes/{sid}/{p.name}"] = sha256_file(p)
-    return out
 
 
-def scratch(root: Path) -> list[str]:
-    return [p.name for p in DatasetLayout(root).scratch_entries()]
 
 
 def last_run(root: Path):
