@@ -55,6 +55,14 @@ def plain(obj: Any) -> Any:
     return json.loads(json.dumps(obj))
 
 
+def _read_text(path: Path, fix: str) -> str:
+    """A record file's text, or a one-line `UsageError` naming the file and the fix."""
+    try:
+        return path.read_text(encoding="utf-8")
+    except (OSError, UnicodeDecodeError) as exc:
+        raise UsageError(f"cannot read {str(path)!r} ({exc}); {fix}") from None
+
+
 def _load_object(text: str, what: str, source: str) -> dict:
     try:
         data = json.loads(text)
@@ -102,11 +110,7 @@ class Manifest:
     @classmethod
     def load(cls, path: str | Path) -> Manifest:
         path = Path(path)
-        try:
-            text = path.read_text(encoding="utf-8")
-        except (OSError, UnicodeDecodeError) as exc:
-            raise UsageError(f"cannot read {str(path)!r} ({exc}); check the dataset path") from None
-        return cls.from_json(text, source=str(path))
+        return cls.from_json(_read_text(path, "check the dataset path"), source=str(path))
 
     def scene_ids(self) -> list[str]:
         return [sid for split in SPLIT_NAMES for sid in self.splits.get(split, [])]
@@ -272,11 +276,7 @@ class SceneMeta:
     @classmethod
     def load(cls, path: str | Path) -> SceneMeta:
         path = Path(path)
-        try:
-            text = path.read_text(encoding="utf-8")
-        except (OSError, UnicodeDecodeError) as exc:
-            raise UsageError(f"cannot read {str(path)!r} ({exc}); regenerate the scene") from None
-        return cls.from_json(text, source=str(path))
+        return cls.from_json(_read_text(path, "regenerate the scene"), source=str(path))
 
     @property
     def num_lights(self) -> int:
@@ -375,11 +375,7 @@ class RunLog:
         path = Path(path)
         if not path.exists():
             return cls()
-        try:
-            text = path.read_text(encoding="utf-8")
-        except (OSError, UnicodeDecodeError) as exc:
-            raise UsageError(f"cannot read {str(path)!r} ({exc}); delete it (it holds no content)") from None
-        return cls.from_json(text, source=str(path))
+        return cls.from_json(_read_text(path, "delete it (it holds no content)"), source=str(path))
 
     def validate(self) -> list[str]:
         problems: list[str] = []
