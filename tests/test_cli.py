@@ -90,7 +90,7 @@ def test_bad_input_is_one_line_exit_2_and_writes_nothing(case, tmp_path, a_file)
 
 
 COLUMNS = ["scene", "split", "rooms", "triangles", "lights", "scene points", "queries", "dropped", "ref spp",
-           "ref err p95", "time (s)"]
+           "ref err p95", "views", "view px", "pt spp", "pt (s)", "time (s)"]
 
 
 def _table(stdout: str) -> tuple[list[str], list[list[str]], list[str]]:
@@ -125,7 +125,10 @@ def test_demo_prints_the_summary_table_and_resumes(tmp_path):
         assert ref["queries_kept"] + sum(ref["dropped"].values()) == meta.queries.count
         assert row[7:10] == [str(sum(ref["dropped"].values())), f"{ref['spp_median']:.0f}",
                              f"{100 * ref['rel_error_p95']:.2f}%"]
-        assert float(row[10]) == pytest.approx(times[row[0]], abs=0.006)
+        assert row[10:13] == [str(len(meta.views)), str(sum(v["queries"] for v in meta.views)),
+                              str(get_preset("tiny").view_pt_spp)]
+        assert len(meta.views) == get_preset("tiny").views and float(row[13]) > 0
+        assert float(row[14]) == pytest.approx(times[row[0]], abs=0.006)
     # the total row sums the columns (total has no split cell)
     assert int(total[2]) == sum(int(row[3]) for row in body)
     assert int(total[5]) == sum(int(row[6]) for row in body)

@@ -79,7 +79,15 @@ from gi_bench.dataset.manifest import (
     SceneRun,
     plain,
 )
-from gi_bench.dataset.schema import FORMAT_VERSION
+from gi_bench.dataset.scene_views import (
+    ViewSettings,
+    summarize_views,
+    view_meta,
+    view_rows,
+    view_timings,
+    write_scene_views,
+)
+from gi_bench.dataset.schema import FORMAT_VERSION, NOT_A_VIEW
 from gi_bench.errors import GiBenchError, UsageError
 
 # How often (seconds) run.json is rewritten while scenes complete, so that a killed run
@@ -190,10 +198,12 @@ class SceneResult:
     meta: SceneMeta
     wall_s: float
     reference_timing: dict | None = None  # seconds, paths, paths/s of the references (run.json only)
+    view_timing: list[dict] | None = None  # per view: raster, ground truth, path-traced wall times (run.json)
 
 
 def scene_meta_from(scene, preset, seed: int, split: str, index: int, scene_points, queries,
-                    files: dict[str, FileRecord], references: dict | None = None) -> SceneMeta:
+                    files: dict[str, FileRecord], references: dict | None = None,
+                    views: list[dict] | None = None) -> SceneMeta:
     """The content statistics of one generated scene."""
     import numpy as np
 
@@ -242,6 +252,7 @@ def scene_meta_from(scene, preset, seed: int, split: str, index: int, scene_poin
         room_lights=room_lights,
         files=files,
         references=references,
+        views=views,
     )
 
 
@@ -264,6 +275,38 @@ def _reference_meta(gt) -> dict:
     backend = gt.stats.get("backend", {})
     stats["renderer"] = {k: backend.get(k) for k in ("variant", "mitsuba_version", "drjit_version", "device")}
     return plain(stats)
+
+
+def view_settings(preset) -> ViewSettings:
+    """The preset's views, rendered at its reference settings."""
+    return ViewSettings(views=int(preset.views), width=int(preset.view_width), height=int(preset.view_height),
+                        pt_spp=int(preset.view_pt_spp), target_rel_error=float(preset.reference_target_rel_error),
+                        min_spp=int(preset.reference_min_spp), max_spp=int(preset.reference_max_spp))
+
+
+def _views(scene, preset, seed: int, index: int) -> tuple[list, str | None]:
+    """(ViewResults, None) of the preset's cameras in the scene, or ([], why) when no camera fits.
+
+    Cameras draw from the scene's "cameras" stream; each view's estimator seed is a child of
+    its "references" stream, so views never change the query points' references.
+    """
+    import numpy as np
+
+    from gi_bench.dataset.scene_views import render_scene_views
+    from gi_bench.generators.indoor import scene_rng, scene_seed_sequence
+    from gi_bench.render.mitsuba_scene import to_mitsuba
+    from gi_bench.render.views import place_cameras
+
+    settings = view_settings(preset)
+    if settings.views == 0:
+        return [], None
+    try:
+        cameras = place_cameras(scene, settings.views, scene_rng(preset.name, seed, index, "cameras"))
+    except ValueError as exc:
+        return [], str(exc)
+    children = scene_seed_sequence(preset.name, seed, index, "references").spawn(len(cameras))
+    seeds = [int(c.generate_state(1, np.uint32)[0]) for c in children]
+    return render_scene_views(to_mitsuba(scene), cameras, settings, seeds), None
 
 
 def generate_scene_task(config: GenerateConfig, split: str, index: int) -> SceneResult:
@@ -291,10 +334,15 @@ def generate_scene_task(config: GenerateConfig, split: str, index: int) -> Scene
     queries = sample_query_points(scene, preset.query_points, scene_rng(preset.name, seed, index, "query_points"))
     query_id = np.arange(len(queries.values), dtype=np.uint32)
     gt = None
+    views: list = []
+    views_problem = None
     if config.references:
         gt = _references(scene, preset, seed, index, queries.values)
         # queries the probe check rejects are dropped from both files (their ids stay unused)
         query_id = query_id[gt.keep]
+        views, views_problem = _views(scene, preset, seed, index)
+    # view raster rows follow the surface queries, ids continuing after every drawn one
+    rows = view_rows(views, first_query_id=len(queries.values))
     provenance = {
         "gi_bench_version": __version__,
         "format_version": FORMAT_VERSION,
@@ -310,15 +358,29 @@ def generate_scene_task(config: GenerateConfig, split: str, index: int) -> Scene
     try:
         write_usd(scene, tmp / SCENE_USD_NAME, provenance)
         write_scene_points(tmp / SCENE_POINTS_NAME, scene_points.values)
-        write_queries(tmp / QUERIES_NAME, queries.values[query_id], query_id)
+        n_surface = len(query_id)
+        write_queries(tmp / QUERIES_NAME, np.concatenate([queries.values[query_id], rows.values]),
+                      np.concatenate([query_id, rows.query_id]),
+                      view_id=np.concatenate([np.full(n_surface, NOT_A_VIEW, np.int16), rows.view_id]),
+                      px=np.concatenate([np.full(n_surface, NOT_A_VIEW, np.int32), rows.px]),
+                      py=np.concatenate([np.full(n_surface, NOT_A_VIEW, np.int32), rows.py]))
         names = [name for name in SCENE_FILES if name != META_NAME]
         if gt is not None:
-            write_ground_truth(tmp / GROUND_TRUTH_NAME, query_id, gt.irradiance, gt.stderr, gt.spp)
+            write_ground_truth(tmp / GROUND_TRUTH_NAME, np.concatenate([query_id, rows.query_id]),
+                               np.concatenate([gt.irradiance, rows.irradiance]),
+                               np.concatenate([gt.stderr, rows.stderr]), np.concatenate([gt.spp, rows.spp]))
             names.append(GROUND_TRUTH_NAME)
         files = {name: FileRecord(sha256=sha256_file(tmp / name), bytes=(tmp / name).stat().st_size)
                  for name in names}
+        files.update(write_scene_views(tmp, views))
+        references = None
+        if gt is not None:
+            references = _reference_meta(gt)
+            references["views_requested"] = int(preset.views)
+            if views_problem is not None:
+                references["views_problem"] = views_problem
         meta = scene_meta_from(scene, preset, seed, split, index, scene_points, queries, files,
-                               references=None if gt is None else _reference_meta(gt))
+                               references=references, views=None if gt is None else view_meta(views, rows))
         (tmp / META_NAME).write_text(meta.to_json(), encoding="utf-8")
         if not parent_alive():
             raise GiBenchError("the process that started this worker has gone; not committing the scene")
@@ -338,7 +400,8 @@ def generate_scene_task(config: GenerateConfig, split: str, index: int) -> Scene
         discard(tmp)
         raise
     return SceneResult(sid, split, int(index), meta, time.perf_counter() - t0,
-                       reference_timing=None if gt is None else gt.stats.get("timing"))
+                       reference_timing=None if gt is None else gt.stats.get("timing"),
+                       view_timing=None if gt is None else view_timings(views))
 
 
 def _check_same_scene(final: Path, tmp: Path, meta: SceneMeta) -> None:
@@ -551,6 +614,10 @@ class SceneRow:
     dropped: int | None = None  # queries the reference's probe check dropped (None: no references)
     spp_median: float | None = None  # reference samples per query point
     rel_error_p95: float | None = None  # 95th percentile of the references' relative standard error
+    views: int | None = None  # views rendered (None: no references)
+    view_queries: int | None = None  # view raster pixels kept as query points (with ground truth)
+    pt_spp: int | None = None  # samples per pixel of the views' path-traced images
+    pt_s: float | None = None  # from run.json: wall seconds of those images, all views together
 
 
 @dataclass
@@ -569,11 +636,12 @@ class GenerateReport:
 
     def table(self) -> str:
         """A text table: scene, split, rooms, triangles, lights, scene points, queries, and, with
-        references, queries dropped by the probe check, median samples per query and the 95th
-        percentile of the references' relative standard error; then the time (s)."""
+        references, queries dropped by the probe check, median samples per query, the 95th
+        percentile of the references' relative standard error, the views, their raster pixels
+        kept as queries, and the spp and wall time of their path-traced images; then the time (s)."""
         refs = any(r.spp_median is not None for r in self.rows)
         header = ["scene", "split", "rooms", "triangles", "lights", "scene points", "queries"]
-        header += ["dropped", "ref spp", "ref err p95"] if refs else []
+        header += ["dropped", "ref spp", "ref err p95", "views", "view px", "pt spp", "pt (s)"] if refs else []
         header += ["time (s)"]
 
         def fmt_time(t: float | None) -> str:
@@ -583,8 +651,10 @@ class GenerateReport:
             if not refs:
                 return []
             if r.spp_median is None:
-                return ["-", "-", "-"]
-            return [str(r.dropped), f"{r.spp_median:.0f}", f"{100 * r.rel_error_p95:.2f}%"]
+                return ["-"] * 7
+            return [str(r.dropped), f"{r.spp_median:.0f}", f"{100 * r.rel_error_p95:.2f}%",
+                    "-" if r.views is None else str(r.views), "-" if r.view_queries is None else str(r.view_queries),
+                    "-" if r.pt_spp is None else str(r.pt_spp), fmt_time(r.pt_s)]
 
         body = [
             [r.scene_id, r.split, str(r.rooms), str(r.triangles), str(r.lights), str(r.scene_points),
@@ -597,7 +667,10 @@ class GenerateReport:
                            for k in ("rooms", "triangles", "lights", "scene_points", "queries")),
         ]
         if refs:
-            total += [str(sum(r.dropped or 0 for r in self.rows)), "", ""]
+            pt_times = [r.pt_s for r in self.rows if r.pt_s is not None]
+            total += [str(sum(r.dropped or 0 for r in self.rows)), "", "", str(sum(r.views or 0 for r in self.rows)),
+                      str(sum(r.view_queries or 0 for r in self.rows)), "", fmt_time(sum(pt_times) if pt_times
+                                                                                     else None)]
         total += [fmt_time(sum(times) if times else None)]
         grid = [header, *body, total]
         widths = [max(len(row[c]) for row in grid) for c in range(len(header))]
@@ -616,6 +689,16 @@ def _reference_columns(meta: SceneMeta) -> dict:
         return {}
     return {"dropped": int(sum(ref.get("dropped", {}).values())), "spp_median": ref.get("spp_median"),
             "rel_error_p95": ref.get("rel_error_p95")}
+
+
+def _view_columns(meta: SceneMeta, run: SceneRun | None) -> dict:
+    if meta.references is None:
+        return {}
+    out = summarize_views(meta.views)
+    timings = (run.views if run is not None else None) or []
+    out["pt_s"] = round(sum(v.get("path_traced_s", 0.0) for v in timings), 4) if run is not None and \
+        run.views is not None else None
+    return out
 
 
 # --- the dataset -------------------------------------------------------------------------------
@@ -647,6 +730,8 @@ def _build_manifest(layout: DatasetLayout, preset, seed: int, references: bool, 
         splits=splits,
         files=dict(sorted(files.items())),
         ground_truth="included" if references else "none",
+        views={p.scene_id: [v["view_id"] for v in metas[p.scene_id].views]
+               for p in plan if metas[p.scene_id].views},
     )
 
 
@@ -746,7 +831,8 @@ def generate_dataset(config: GenerateConfig, progress: Progress | None = None) -
                 for _, result in executor.map_unordered(generate_scene_task, tasks):
                     metas[result.scene_id] = result.meta
                     record.scenes[result.scene_id] = SceneRun("generated", round(result.wall_s, 4),
-                                                             references=result.reference_timing)
+                                                             references=result.reference_timing,
+                                                             views=result.view_timing)
                     done += 1
                     progress.scene_done(result.scene_id, "generated", result.wall_s, done, len(plan))
                     run_log.write(force=False)
@@ -771,6 +857,7 @@ def generate_dataset(config: GenerateConfig, progress: Progress | None = None) -
             raise
 
     times = run_log.log.scene_times()
+    runs = run_log.log.latest_generated()
     rows = [
         SceneRow(
             scene_id=p.scene_id, split=p.split, rooms=metas[p.scene_id].rooms,
@@ -778,6 +865,7 @@ def generate_dataset(config: GenerateConfig, progress: Progress | None = None) -
             scene_points=metas[p.scene_id].scene_points.count,
             queries=(metas[p.scene_id].references or {}).get("queries_kept", metas[p.scene_id].queries.count),
             time_s=times.get(p.scene_id), **_reference_columns(metas[p.scene_id]),
+            **_view_columns(metas[p.scene_id], runs.get(p.scene_id)),
         )
         for p in plan
     ]

@@ -3,13 +3,20 @@
 Writers produce the same bytes for the same values (fixed compression, fixed row-group
 size, no timestamps: Parquet footers hold none, only the writer library's version string).
 Readers validate column names and dtypes against `gi_bench.dataset.schema` and raise a
-`UsageError` naming the file, the problem and the fix. Extra columns are allowed (view
-rasters add `view_id`, `px`, `py`), missing or mistyped ones are not.
+`UsageError` naming the file, the problem and the fix. Extra columns are allowed, missing or
+mistyped ones are not.
+
+Query files (format 1.1) end with ``view_id`` (int16) and ``px`` ``py`` (int32): -1 for the
+sampled surface queries, else the view index and pixel (column from the left, row from the
+top) of a view raster query. `read_queries` returns the ids and the 9 channels of every row
+(view rows included); `read_query_table` also returns the view columns, filled with -1 for
+a format-1.0 file that has none.
 """
 
 from __future__ import annotations
 
 import os
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -19,8 +26,10 @@ import pyarrow.parquet as pq
 from gi_bench.dataset.schema import (
     FORMAT_VERSION,
     GROUND_TRUTH_COLUMNS,
+    NOT_A_VIEW,
     QUERY_CHANNEL_COLUMNS,
     SCENE_POINT_COLUMNS,
+    VIEW_QUERY_EXTRA_COLUMNS,
 )
 from gi_bench.errors import UsageError
 
@@ -62,8 +71,18 @@ def write_scene_points(path: str | os.PathLike, values: np.ndarray) -> None:
     _write(path, arrays, list(SCENE_POINT_COLUMNS))
 
 
-def write_queries(path: str | os.PathLike, values: np.ndarray, query_id: np.ndarray | None = None) -> None:
-    """Write [m, 9] float32 query points; `query_id` defaults to 0..m-1 (uint32, unique)."""
+_VIEW_DTYPES = {"view_id": np.int16, "px": np.int32, "py": np.int32}
+
+
+def write_queries(path: str | os.PathLike, values: np.ndarray, query_id: np.ndarray | None = None,
+                  view_id: np.ndarray | None = None, px: np.ndarray | None = None,
+                  py: np.ndarray | None = None) -> None:
+    """Write [m, 9] float32 query points; `query_id` defaults to 0..m-1 (uint32, unique).
+
+    view_id (int16), px, py (int32): [m] each, -1 on sampled surface queries; all three
+    default to -1 (no view rows). A row is a view row exactly when its view_id is >= 0, and
+    then px, py must be >= 0 too.
+    """
     arrays = _float_table(values, QUERY_CHANNEL_COLUMNS, "query points")
     m = len(arrays[0])
     if query_id is None:
@@ -71,7 +90,33 @@ def write_queries(path: str | os.PathLike, values: np.ndarray, query_id: np.ndar
     query_id = np.asarray(query_id)
     if query_id.shape != (m,) or query_id.dtype != np.uint32:
         raise ValueError(f"query_id must be [{m}] uint32, got {query_id.shape} {query_id.dtype}")
-    _write(path, [pa.array(query_id), *arrays], ["query_id", *QUERY_CHANNEL_COLUMNS])
+    view_cols = []
+    for name, col in zip(VIEW_QUERY_EXTRA_COLUMNS, (view_id, px, py), strict=True):
+        dtype = _VIEW_DTYPES[name]
+        col = np.full(m, NOT_A_VIEW, dtype) if col is None else np.asarray(col)
+        if col.shape != (m,) or col.dtype != dtype:
+            raise ValueError(f"{name} must be [{m}] {np.dtype(dtype)}, got {col.shape} {col.dtype}")
+        view_cols.append(col)
+    problem = _view_columns_problem(*view_cols)
+    if problem:
+        raise ValueError(problem)
+    _write(path, [pa.array(query_id), *arrays, *(pa.array(c) for c in view_cols)],
+           ["query_id", *QUERY_CHANNEL_COLUMNS, *VIEW_QUERY_EXTRA_COLUMNS])
+
+
+def _view_columns_problem(view_id: np.ndarray, px: np.ndarray, py: np.ndarray) -> str | None:
+    view = view_id >= 0
+    if (view_id[~view] != NOT_A_VIEW).any():
+        return "view_id must be -1 (a sampled surface query) or a view index >= 0"
+    if (px[~view] != NOT_A_VIEW).any() or (py[~view] != NOT_A_VIEW).any():
+        return "px and py must be -1 on rows with view_id -1"
+    if (px[view] < 0).any() or (py[view] < 0).any():
+        return "px and py must be >= 0 on view rows"
+    if view.any():
+        key = (view_id[view].astype(np.int64) << 40) | (py[view].astype(np.int64) << 20) | px[view].astype(np.int64)
+        if len(np.unique(key)) != len(key):
+            return "a pixel (view_id, px, py) appears more than once"
+    return None
 
 
 def _read_table(path: str | os.PathLike, columns: tuple[str, ...], dtypes: dict[str, pa.DataType],
@@ -124,7 +169,8 @@ def read_scene_points(path: str | os.PathLike) -> np.ndarray:
 
 
 def read_queries(path: str | os.PathLike) -> tuple[np.ndarray, np.ndarray]:
-    """(query_id [m] uint32, values [m, 9] float32 in `QUERY_CHANNEL_COLUMNS` order)."""
+    """(query_id [m] uint32, values [m, 9] float32 in `QUERY_CHANNEL_COLUMNS` order) of every
+    row, view raster rows included (`read_query_table` tells them apart)."""
     columns = ("query_id", *QUERY_CHANNEL_COLUMNS)
     dtypes = {"query_id": pa.uint32(), **{c: pa.float32() for c in QUERY_CHANNEL_COLUMNS}}
     table = _read_table(path, columns, dtypes, "query")
@@ -136,6 +182,50 @@ def read_queries(path: str | os.PathLike) -> tuple[np.ndarray, np.ndarray]:
         raise UsageError(f"{str(path)!r} has duplicate query_id values; query ids must be unique per scene")
     values = _columns_to_array(table, QUERY_CHANNEL_COLUMNS, path, "query")
     return query_id, values
+
+
+@dataclass
+class QueryTable:
+    """Every column of a queries.parquet. M rows; view rows have view_id >= 0."""
+
+    query_id: np.ndarray  # [M] uint32
+    values: np.ndarray  # [M, 9] float32, QUERY_CHANNEL_COLUMNS
+    view_id: np.ndarray  # [M] int16, -1: a sampled surface query
+    px: np.ndarray  # [M] int32 pixel column from the left (-1 off views)
+    py: np.ndarray  # [M] int32 pixel row from the top (-1 off views)
+
+    @property
+    def surface(self) -> np.ndarray:
+        """[M] bool: the sampled surface queries (not view raster rows)."""
+        return self.view_id < 0
+
+
+def read_query_table(path: str | os.PathLike) -> QueryTable:
+    """All columns of a queries file, checked; a format-1.0 file (no view columns) reads as
+    all surface queries (view_id, px, py = -1)."""
+    query_id, values = read_queries(path)
+    m = len(query_id)
+    schema = pq.read_schema(path)
+    present = [c for c in VIEW_QUERY_EXTRA_COLUMNS if c in schema.names]
+    if not present:
+        full = np.full(m, NOT_A_VIEW, np.int32)
+        return QueryTable(query_id, values, full.astype(np.int16), full.copy(), full.copy())
+    if len(present) != len(VIEW_QUERY_EXTRA_COLUMNS):
+        missing = [c for c in VIEW_QUERY_EXTRA_COLUMNS if c not in present]
+        raise UsageError(f"{str(path)!r} has view column(s) {', '.join(present)} but lacks {', '.join(missing)}; "
+                         "write all of view_id, px, py or none")
+    dtypes = {"view_id": pa.int16(), "px": pa.int32(), "py": pa.int32()}
+    table = _read_table(path, VIEW_QUERY_EXTRA_COLUMNS, dtypes, "view")
+    cols = []
+    for c in VIEW_QUERY_EXTRA_COLUMNS:
+        col = table.column(c)
+        if col.null_count:
+            raise UsageError(f"{str(path)!r} has null {c} values; write -1 on sampled surface queries")
+        cols.append(col.to_numpy().astype(_VIEW_DTYPES[c], copy=False))
+    problem = _view_columns_problem(*cols)
+    if problem:
+        raise UsageError(f"{str(path)!r}: {problem}; rewrite the view columns as the data contract says")
+    return QueryTable(query_id, values, *cols)
 
 
 _GT_FLOATS = GROUND_TRUTH_COLUMNS[1:7]

@@ -6,7 +6,12 @@ DIR/run.json                        run records: wall times, host, dates, worker
 DIR/scenes/<scene_id>/scene.usdc
                      /scene_points.parquet
                      /queries.parquet
+                     /ground_truth.parquet          (with references; absent once published)
                      /meta.json
+                     /views/<view_id>.json          camera, resolution, counts, settings (with references)
+                     /views/<view_id>.exr, .png     shaded raster + AOVs, preview (withheld by publish)
+                     /views/<view_id>_pt.exr, _pt.png
+                                                    the mi.render image of the view (withheld by publish)
 DIR/scenes/.tmp-<scene_id>-<token>  a scene being written (renamed to <scene_id> when complete)
 DIR/.trash-<token>, DIR/scenes/.trash-<token>
                                     folders being deleted (renamed aside first, so a
@@ -35,13 +40,41 @@ SCENE_POINTS_NAME = "scene_points.parquet"
 QUERIES_NAME = "queries.parquet"
 META_NAME = "meta.json"
 GROUND_TRUTH_NAME = "ground_truth.parquet"  # present when references were rendered (and not withheld)
-# Every file of a complete scene folder, in a fixed order.
+# Every file of a complete scene folder, in a fixed order (views add `view_file_names`).
 SCENE_FILES: tuple[str, ...] = (SCENE_USD_NAME, SCENE_POINTS_NAME, QUERIES_NAME, META_NAME)
+VIEWS_DIR_NAME = "views"
+# The files of one view, by kind; every kind but "json" shows ground truth and is withheld by publish.
+VIEW_FILE_KINDS: tuple[str, ...] = ("json", "exr", "png", "pt_exr", "pt_png")
+VIEW_GROUND_TRUTH_KINDS: tuple[str, ...] = ("exr", "png", "pt_exr", "pt_png")
+_VIEW_ID_RE = re.compile(r"^view_\d{2,}$")
 
 TEMP_PREFIX = ".tmp-"
 TRASH_PREFIX = ".trash-"
 
 _SCENE_ID_RE = re.compile(r"^(train|val|test)_(\d{7,})$")
+
+
+def view_id(index: int) -> str:
+    """The file-name id of view `index` of a scene: ``view_00``, ``view_01``, ..."""
+    return f"view_{int(index):02d}"
+
+
+def is_view_id(text: str) -> bool:
+    return isinstance(text, str) and bool(_VIEW_ID_RE.match(text))
+
+
+def view_file_names(vid: str) -> dict[str, str]:
+    """{kind: name relative to the scene folder} of the files of view `vid` (`VIEW_FILE_KINDS`)."""
+    return {"json": f"{VIEWS_DIR_NAME}/{vid}.json", "exr": f"{VIEWS_DIR_NAME}/{vid}.exr",
+            "png": f"{VIEWS_DIR_NAME}/{vid}.png", "pt_exr": f"{VIEWS_DIR_NAME}/{vid}_pt.exr",
+            "pt_png": f"{VIEWS_DIR_NAME}/{vid}_pt.png"}
+
+
+def expected_view_files(view_ids, ground_truth: bool, path_traced: bool = True) -> set[str]:
+    """The scene-relative names the views `view_ids` must have: every kind with ground truth
+    (the path-traced pair only when `path_traced`), the JSON alone once it is withheld."""
+    kinds = [k for k in VIEW_FILE_KINDS if k == "json" or (ground_truth and (path_traced or not k.startswith("pt_")))]
+    return {view_file_names(v)[k] for v in view_ids for k in kinds}
 
 
 def scene_id(split: str, index: int) -> str:

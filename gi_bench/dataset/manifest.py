@@ -30,7 +30,9 @@ from gi_bench.dataset.layout import (
     SCENE_FILES,
     SCENES_DIR_NAME,
     DatasetLayout,
+    expected_view_files,
     is_scratch_name,
+    is_view_id,
     parse_scene_id,
     scene_id,
 )
@@ -98,6 +100,9 @@ class Manifest:
     # "included": every scene has ground_truth.parquet; "none": made with --no-references;
     # "withheld": references were rendered but `gi-bench publish` left them out
     ground_truth: str = "none"
+    # {scene_id: [view_id, ...]}: the views each scene has (scenes without views are not
+    # listed); each view's files are `expected_view_files` of the ground-truth state
+    views: dict[str, list[str]] = field(default_factory=dict)
 
     def to_json(self) -> str:
         return canonical_json(plain(dataclasses.asdict(self)))
@@ -105,7 +110,8 @@ class Manifest:
     @classmethod
     def from_json(cls, text: str, source: str = "manifest.json") -> Manifest:
         data = _load_object(text, "gi-bench manifest", source)
-        return _take(cls, data, "gi-bench manifest", source, defaults={"kind": None, "ground_truth": "none"})
+        return _take(cls, data, "gi-bench manifest", source,
+                     defaults={"kind": None, "ground_truth": "none", "views": {}})
 
     @classmethod
     def load(cls, path: str | Path) -> Manifest:
@@ -178,6 +184,22 @@ class Manifest:
             problems.append(f"ground_truth is {self.ground_truth!r}, expected one of {', '.join(GROUND_TRUTH_STATES)}")
         names = SCENE_FILES + ((GROUND_TRUTH_NAME,) if self.ground_truth == "included" else ())
         expected = {DatasetLayout.relative_scene_file(sid, name) for sid in listed for name in names}
+        views = self.views if isinstance(self.views, dict) else {}
+        if not isinstance(self.views, dict):
+            problems.append("views must be an object {scene_id: [view_id, ...]}")
+        path_traced = int((self.preset_config or {}).get("view_pt_spp", 1) or 0) > 0 \
+            if isinstance(self.preset_config, dict) else True
+        for sid, vids in sorted(views.items()):
+            if sid not in listed:
+                problems.append(f"views lists scene {sid!r}, which no split lists")
+            if not isinstance(vids, list) or not all(is_view_id(v) for v in vids) or len(set(vids)) != len(vids):
+                problems.append(f"views of {sid!r} must be distinct view ids like 'view_00', got {vids!r}")
+                continue
+            if self.ground_truth == "none" and vids:
+                problems.append(f"scene {sid!r} has views but ground_truth is 'none' (views are references)")
+            expected |= {DatasetLayout.relative_scene_file(sid, name) for name in
+                         expected_view_files(vids, ground_truth=self.ground_truth == "included",
+                                             path_traced=path_traced)}
         for rel in sorted(expected - set(self.files)):
             problems.append(f"no sha256 for {rel}")
         for rel in sorted(set(self.files) - expected):
@@ -257,6 +279,10 @@ class SceneMeta:
     # reference statistics (queries dropped by the probe check per reason, samples, noise,
     # settings, renderer); None when made with --no-references. "withheld": True after publish.
     references: dict | None = None
+    # one record per view (`gi_bench.dataset.scene_views.view_meta`: view_id, view_index,
+    # resolution, queries kept, query-id range, pixels by class, path-traced spp, file
+    # names); None when made with --no-references
+    views: list[dict] | None = None
 
     def to_json(self) -> str:
         return canonical_json(plain(dataclasses.asdict(self)))
@@ -264,7 +290,7 @@ class SceneMeta:
     @classmethod
     def from_json(cls, text: str, source: str = META_NAME) -> SceneMeta:
         data = _load_object(text, "gi-bench scene meta", source)
-        meta = _take(cls, data, "gi-bench scene meta", source, defaults={"references": None})
+        meta = _take(cls, data, "gi-bench scene meta", source, defaults={"references": None, "views": None})
         try:
             meta.scene_points = PointStats(**meta.scene_points)
             meta.queries = PointStats(**meta.queries)
@@ -301,8 +327,22 @@ class SceneMeta:
                     or stats.on_meshes + stats.on_lights != stats.count):
                 problems.append(f"{label} counts are inconsistent: {stats}")
         expected = set(SCENE_FILES) - {META_NAME}
-        if self.references is not None and not self.references.get("withheld", False):
+        withheld = self.references is not None and bool(self.references.get("withheld", False))
+        if self.references is not None and not withheld:
             expected.add(GROUND_TRUTH_NAME)
+        if self.views is not None:
+            if self.references is None:
+                problems.append("views are listed but there are no references (views are part of them)")
+            if not isinstance(self.views, list):
+                problems.append("views must be a list of view records")
+            else:
+                for k, view in enumerate(self.views):
+                    vid = view.get("view_id") if isinstance(view, dict) else None
+                    if not is_view_id(vid) or view.get("view_index") != k:
+                        problems.append(f"view record {k} must have view_id like 'view_00' and view_index {k}")
+                        continue
+                    expected |= expected_view_files([vid], ground_truth=not withheld,
+                                                    path_traced=bool(view.get("path_traced", True)))
         if set(self.files) != expected:
             problems.append(f"files must describe exactly {', '.join(sorted(expected))}")
         for name, rec in self.files.items():
@@ -320,6 +360,8 @@ class SceneRun:
     status: str  # "generated" | "skipped"
     wall_s: float
     references: dict | None = None  # {"seconds", "paths", "paths_per_s"} of the Mitsuba references
+    # per view: raster_s, ground_truth_s, path_traced_s, pt_spp, pixels, ... (scene_views.view_timings)
+    views: list[dict] | None = None
 
 
 @dataclass
@@ -390,6 +432,15 @@ class RunLog:
                 if sr.status not in ("generated", "skipped"):
                     problems.append(f"run {k}: scene {sid}: unknown status {sr.status!r}")
         return problems
+
+    def latest_generated(self) -> dict[str, SceneRun]:
+        """The record of the latest run that generated each scene."""
+        out: dict[str, SceneRun] = {}
+        for rec in self.runs:
+            for sid, sr in rec.scenes.items():
+                if sr.status == "generated":
+                    out[sid] = sr
+        return out
 
     def scene_times(self) -> dict[str, float]:
         """Wall seconds of the latest run that generated each scene."""

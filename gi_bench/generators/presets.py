@@ -67,6 +67,13 @@ class Preset:
     reference_target_rel_error: float = 0.02
     reference_min_spp: int = 32
     reference_max_spp: int = 4096
+    # views (part of the references: --no-references skips them): cameras per scene, the
+    # raster's resolution (one query point per pixel, references at the settings above) and
+    # the samples per pixel of the conventional path-traced (mi.render) image of each view
+    views: int = 4
+    view_width: int = 512
+    view_height: int = 512
+    view_pt_spp: int = 64
 
     def to_dict(self) -> dict:
         return dataclasses.asdict(self)
@@ -120,6 +127,10 @@ PRESETS: dict[str, Preset] = {
             reference_target_rel_error=0.10,
             reference_min_spp=16,
             reference_max_spp=256,
+            views=1,
+            view_width=64,
+            view_height=48,
+            view_pt_spp=16,
         ),
         Preset(
             name="small",
@@ -130,6 +141,10 @@ PRESETS: dict[str, Preset] = {
             query_points=65_536,
             reference_target_rel_error=0.03,
             reference_max_spp=2048,
+            views=2,
+            view_width=128,
+            view_height=128,
+            view_pt_spp=64,
         ),
         Preset(
             name="paper",

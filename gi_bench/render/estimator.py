@@ -19,10 +19,25 @@ point during the probe check; they are deterministic.
 
 This holds only where the BSDF at the point is Lambertian (reflection lobe exactly
 ``DiffuseReflection``): a glossy, specular, transmissive or null lobe would add light that is
-not ``ρ/π·E``, so such points are rejected with reason ``glossy`` (5), never estimated
-wrongly. (Irradiance on glossy surfaces needs an estimator that does not go through the
-surface's BSDF; not implemented yet.) ``E`` is measured about the shading normal, which the probe check
-requires to agree with the query normal (flat-shaded meshes give exactly the geometric one).
+not ``ρ/π·E``. ``E`` is measured about the shading normal, which the probe check requires to
+agree with the query normal (flat-shaded meshes give exactly the geometric one).
+
+Gather estimator (non-Lambertian points, ``glossy="estimate"``, the default)
+----------------------------------------------------------------------------
+Irradiance does not depend on the BSDF at the point, so points whose surface is not
+Lambertian are estimated without it (`_Tracer.sample_glossy`): the probe ray finds the
+surface interaction at the point, then per sample one emitter sample (next-event
+estimation, visibility-tested) and one cosine-weighted direction about the shading normal
+whose incident radiance ``L`` is the path integrator's estimate from there. The emission
+``Le1`` of the cosine ray's first hit is split off and MIS-weighted against NEE with the
+power heuristic; the reflected rest is not weighted (NEE cannot sample it):
+``E ≈ w_nee · Le/p_nee · cos θ + π · (L − Le1 + w_cos · Le1)``. Delta lights are NEE-only.
+The point's own emission never counts. Tests check it against the rectangle form factor on
+glossy floors (rough conductor, rough and smooth plastic), a constant environment, point and
+directional lights, and against the probe estimator on Lambertian points
+(tests/render/test_estimator_glossy.py). ``glossy="reject"`` restores the old rule (reject
+with reason ``glossy``); ``"all"`` routes every point to the gather estimator (validation).
+A scene without glossy surfaces never builds the gather kernels.
 
 Lanes are point-major (lane = point · spp + sample); the ``independent`` sampler is seeded
 per launch with a seed derived from (``seed``, launch number) by `numpy.random.SeedSequence`,
@@ -55,14 +70,21 @@ counts them (`IrradianceEstimate.reject_counts`).
 
 Adaptive sampling
 -----------------
-Every valid point gets ``min_spp`` samples; then rounds double the sample count of each point
-still above target (capped at ``max_spp``) until its relative standard error is
-≤ ``target_rel_error`` or it reaches ``max_spp``. Doubling keeps one sample count per round
-for all its points, costs at most 2× the samples an oracle would need, and needs ≤ 8 rounds
-from 32 to 4096 spp. A converged point leaves the lane set and costs nothing more. The
-relative error is that of luminance ``Y = 0.2126 R + 0.7152 G + 0.0722 B``: the standard error
-of the per-sample ``Y`` over its mean (``Y`` is summed per sample, so channel correlations
-count). A point whose samples are all exactly 0 after ``min_spp`` is done (E = 0, stderr 0).
+Every valid point gets ``min_spp`` samples; then, round by round, each point still above
+target gets more samples (capped at ``max_spp``) until its relative standard error is
+≤ ``target_rel_error`` or it reaches ``max_spp``. A converged point leaves the lane set and
+costs nothing more. The ``predict`` schedule (default) sets each point's next total from its
+current error, ``n · (rel/target)² · SAFETY`` (at least one step, at most ``MAX_GROWTH`` × n),
+rounded up onto a grid of `STEPS_PER_OCTAVE` totals per doubling (`spp_grid`), so a point
+overshoots its need by ≤ ~19 % plus the margin instead of up to 2× with ``doubling`` (kept for
+comparison: every round doubles). Points are launched in groups of equal added samples (the
+count is an opaque scalar: the same kernels serve every group). The relative error is that of
+luminance ``Y = 0.2126 R + 0.7152 G + 0.0722 B``: the standard error of the per-sample ``Y``
+over its mean (``Y`` is summed per sample, so channel correlations count); ``stop_on=
+"channels"`` stops on the largest per-channel relative error instead (each channel's error
+relative to at least `CHANNEL_FLOOR` × the luminance, so a near-black channel cannot demand
+unbounded samples), which removes the channel-dependent part of the stopping bias below. A
+point whose samples are all exactly 0 after ``min_spp`` is done (E = 0, stderr 0).
 Each launch reduces its samples per point in float64 (a second, small kernel in which each
 point's lane sums its consecutive samples in order: deterministic), and rounds are combined by
 running sums (Σx, Σx², ΣY², n) in float64 on the numpy side; the standard error of channel c
@@ -98,6 +120,13 @@ NORMAL_DOT_MIN = 0.9
 BLACK_ALBEDO = 1e-3
 LUMINANCE = np.array([0.2126, 0.7152, 0.0722])  # Rec.709 luminance weights of linear RGB
 RR_DEPTH = 5
+GLOSSY_MODES = ("estimate", "reject", "all")
+SCHEDULES = ("predict", "doubling")
+STOP_ON = ("luminance", "channels")
+STEPS_PER_OCTAVE = 4  # sample totals of the predict schedule: 4 per doubling (≤ 19 % apart)
+SAFETY = 1.1  # the predicted need n·(rel/target)² is inflated by this
+MAX_GROWTH = 8  # a round at most multiplies a point's samples by this
+CHANNEL_FLOOR = 0.25  # stop_on="channels": a channel's error counts relative to ≥ this × luminance
 
 
 @dataclass
@@ -113,6 +142,7 @@ class IrradianceEstimate:
     seconds: float  # wall time of the call, probe check included, after a sync
     rel_error: np.ndarray  # [M] float32 luminance relative standard error (NaN where rejected)
     rounds: int = 0  # sampling rounds run
+    glossy: np.ndarray | None = None  # [M] bool: estimated by the BSDF-independent (glossy) estimator
 
     def reject_counts(self) -> dict[str, int]:
         """Number of points per reason code name ("ok" counts the valid ones)."""
@@ -170,11 +200,21 @@ class _Tracer:
         self.sampler = mi.load_dict({"type": "independent"})
 
     def _vec(self, cls, a: np.ndarray):
-        # one array per component: building from a (3, N) buffer recompiles (MITSUBA-NOTES)
+        # one array per component: building from a (3, N) buffer recompiles (MITSUBA-NOTES).
+        # At least 2 rows: Dr.Jit turns a size-1 array into a broadcast literal, and a kernel
+        # reading one would differ from the one reading a buffer (a launch of one point).
+        if len(a) == 1:
+            a = np.concatenate([a, a])
         return cls(*(self.mi.Float(_aligned_f32(a[:, k])) for k in range(3)))
 
     def probe(self, p: np.ndarray, n: np.ndarray):
-        """Probe check of B points: (reason [B] uint8, Le [B,3], rho [B,3], lambertian [B] bool)."""
+        """Probe check of B points: (reason [B] uint8, Le [B,3], rho [B,3], lambertian [B] bool).
+
+        Reasons ``occluded``, ``missed`` and ``back_facing`` only: ``black`` (the lowest
+        priority) depends on the estimator a point is routed to and is applied by the caller."""
+        if len(p) == 1:  # a kernel of width 1 would bake its inputs in as literals: trace 2 lanes
+            out = self.probe(np.concatenate([p, p]), np.concatenate([n, n]))
+            return tuple(x[:1] for x in out)
         mi, dr = self.mi, self.dr
         qn = self._vec(mi.Vector3f, n)
         origin = self._vec(mi.Point3f, p + PROBE_OFFSET * n)
@@ -197,24 +237,22 @@ class _Tracer:
         rho, le = _components(out[6]).T, _components(out[7]).T
         t = np.where(hit, t, np.inf)
         reason = np.full(len(p), REJECT_OK, np.uint8)
-        black = ~(rho.min(axis=1) >= BLACK_ALBEDO)
+        lobes = flags.astype(np.int64) & int(mi.BSDFFlags.All)
+        lambertian = lobes == int(mi.BSDFFlags.DiffuseReflection)
         mismatch = ~((cos_g > NORMAL_DOT_MIN) & (cos_s > NORMAL_DOT_MIN))
         in_window = np.abs(t - PROBE_OFFSET) <= PROBE_TOLERANCE
         early = t < PROBE_OFFSET - PROBE_TOLERANCE
         # assign in reverse priority so the first rule in the docstring wins
-        reason[black] = REJECT_BLACK
         reason[mismatch] = REJECT_BACK_FACING
         reason[~in_window] = REJECT_MISSED
         reason[early | inside] = REJECT_OCCLUDED
-        lobes = flags.astype(np.int64) & int(mi.BSDFFlags.All)
-        lambertian = lobes == int(mi.BSDFFlags.DiffuseReflection)
         return reason, le, rho, lambertian
 
     def sample(self, p: np.ndarray, n: np.ndarray, le: np.ndarray, rho: np.ndarray, spp: int, seed: int):
         """spp irradiance samples of each of P points, reduced per point in float64:
         (Σx [P, 3], Σx² [P, 3], ΣY² [P]) with Y the per-sample luminance."""
         mi, dr = self.mi, self.dr
-        count = len(p) * spp
+        count = max(len(p) * spp, 2)  # width ≥ 2 (see _vec); a spare lane reads the padding row
         lane = dr.arange(mi.UInt32, count)
         pid = lane // dr.opaque(mi.UInt32, spp)
 
@@ -235,6 +273,57 @@ class _Tracer:
         dr.eval(e)
         return self._point_sums(e, len(p), spp)
 
+    def sample_glossy(self, p: np.ndarray, n: np.ndarray, spp: int, seed: int):
+        """spp BSDF-independent irradiance samples of each of P points (any BSDF at the point),
+        reduced per point like `sample`. Per lane: the probe ray finds the surface interaction
+        ``si`` at the point (the probe check guarantees the hit); then one emitter sample (NEE,
+        visibility-tested) and one cosine-weighted direction about the shading normal, whose
+        radiance is the ``path`` integrator's estimate on ``si.spawn_ray(d)``. The first hit's
+        emission ``Le1`` is split off that radiance and MIS-weighted against NEE (power
+        heuristic); the reflected rest ``L − Le1`` is not weighted (NEE cannot sample it):
+
+            E ≈ w_nee · (Le/p_nee) · cos θ_nee  +  π · (L − Le1 + w_cos · Le1)
+
+        with p_cos = cos θ / π. Delta emitters (point, spot, directional) are NEE-only (weight
+        1; a cosine ray cannot hit them, their direction pdf is 0). A miss returns the
+        environment emitter's radiance, which ``DirectionSample3f`` / ``pdf_emitter_direction``
+        treat like any other emitter. The query surface's own emission is never added: NEE and
+        the cosine ray start at ``si`` and only see what arrives there."""
+        mi, dr = self.mi, self.dr
+        count = max(len(p) * spp, 2)  # width ≥ 2 (see _vec); a spare lane reads the padding row
+        lane = dr.arange(mi.UInt32, count)
+        pid = lane // dr.opaque(mi.UInt32, spp)
+
+        def per_lane(cls, a):
+            v = self._vec(cls, a)
+            return cls(*(dr.gather(mi.Float, v[k], pid) for k in range(3)))
+
+        origin = per_lane(mi.Point3f, p + PROBE_OFFSET * n)
+        direction = per_lane(mi.Vector3f, -n)
+        probe = mi.Ray3f(origin, direction)
+        probe.maxt = mi.Float(2 * PROBE_OFFSET)
+        self.sampler.seed(dr.opaque(mi.UInt32, seed), count)
+        inv_pi = 1.0 / math.pi
+        with dr.suspend_grad():
+            si = self.scene.ray_intersect(probe)
+            frame_n = si.sh_frame.n
+            # next-event estimation: em_weight = Le / p_nee, visibility included
+            ds, em_weight = self.scene.sample_emitter_direction(si, self.sampler.next_2d(), True)
+            cos_nee = dr.maximum(dr.dot(frame_n, ds.d), 0.0)
+            w_nee = dr.select(ds.delta, 1.0, _power_heuristic(dr, ds.pdf, cos_nee * inv_pi))
+            nee = mi.Color3f(em_weight) * (cos_nee * w_nee)
+            # cosine-weighted gather direction, radiance by the path tracer
+            local = mi.warp.square_to_cosine_hemisphere(self.sampler.next_2d())
+            ray = si.spawn_ray(si.sh_frame.to_world(local))
+            first = self.scene.ray_intersect(ray)
+            ds_hit = mi.DirectionSample3f(self.scene, first, si)
+            le_hit = mi.Color3f(ds_hit.emitter.eval(first))
+            w_cos = _power_heuristic(dr, local.z * inv_pi, self.scene.pdf_emitter_direction(si, ds_hit))
+            radiance, _, _ = self.integrator.sample(self.scene, self.sampler, mi.RayDifferential3f(ray))
+            e = nee + math.pi * (mi.Color3f(radiance) - le_hit * (1.0 - w_cos))
+        dr.eval(e)
+        return self._point_sums(e, len(p), spp)
+
     def _point_sums(self, e, points: int, spp: int):
         """Per-point float64 sums of the evaluated samples e (lanes point-major): one kernel of
         `points` lanes, each summing its spp samples in order (deterministic; the loop bound is
@@ -243,20 +332,29 @@ class _Tracer:
         f64 = dr.float64_array_t(mi.Float)
         w = [float(c) for c in LUMINANCE]
         count = dr.opaque(mi.UInt32, spp)
-        first = dr.arange(mi.UInt32, points) * count
-        zero = dr.zeros(f64, points)
+        last = dr.opaque(mi.UInt32, dr.width(e[0]) - 1)
+        lanes = max(points, 2)  # width ≥ 2 (see _vec); the spare lane's sums are dropped
+        first = dr.arange(mi.UInt32, lanes) * count
+        zero = dr.zeros(f64, lanes)
 
         def body(i, s1r, s1g, s1b, s2r, s2g, s2b, sy2):
-            x = [f64(dr.gather(mi.Float, e[c], first + i)) for c in range(3)]
+            x = [f64(dr.gather(mi.Float, e[c], dr.minimum(first + i, last))) for c in range(3)]
             y = w[0] * x[0] + w[1] * x[1] + w[2] * x[2]
             return (i + 1, s1r + x[0], s1g + x[1], s1b + x[2],
                     s2r + x[0] * x[0], s2g + x[1] * x[1], s2b + x[2] * x[2], sy2 + y * y)
 
-        state = (dr.zeros(mi.UInt32, points),) + (zero,) * 7
+        state = (dr.zeros(mi.UInt32, lanes),) + (zero,) * 7
         out = dr.while_loop(state, lambda i, *_: i < count, body, mode="symbolic")[1:]
         dr.eval(*out)
-        out = [np.asarray(v.numpy(), np.float64) for v in out]  # reading back syncs
+        out = [np.asarray(v.numpy(), np.float64)[:points] for v in out]  # reading back syncs
         return np.stack(out[0:3], 1), np.stack(out[3:6], 1), out[6]
+
+
+def _power_heuristic(dr, pdf_a, pdf_b):
+    """MIS weight of strategy a against b (power heuristic, β = 2); 0 where undefined."""
+    a2, b2 = pdf_a * pdf_a, pdf_b * pdf_b
+    w = a2 / (a2 + b2)
+    return dr.select(dr.isfinite(w), w, 0.0)
 
 
 def _components(v, dtype=np.float64) -> np.ndarray:
@@ -265,14 +363,47 @@ def _components(v, dtype=np.float64) -> np.ndarray:
     return np.stack([np.asarray(v[k].numpy(), dtype) for k in range(3)])
 
 
+def spp_grid(min_spp: int, max_spp: int) -> np.ndarray:
+    """The per-point sample totals the ``predict`` schedule may stop at: ``min_spp · 2^(k/S)``
+    rounded, S = `STEPS_PER_OCTAVE`, below ``max_spp``, then ``max_spp`` itself (int64, sorted,
+    unique)."""
+    octaves = math.log2(max_spp / min_spp)
+    k = np.arange(int(math.floor(octaves * STEPS_PER_OCTAVE)) + 1)
+    grid = np.round(min_spp * 2.0 ** (k / STEPS_PER_OCTAVE)).astype(np.int64)
+    return np.unique(np.concatenate([grid[grid < max_spp], [max_spp]]))
+
+
+def _predicted_totals(count: np.ndarray, rel: np.ndarray, target: float, grid: np.ndarray) -> np.ndarray:
+    """Next sample total per point from its current error: ``n · (rel/target)² · SAFETY``,
+    at least one grid step and at most ``MAX_GROWTH × n``, rounded up onto `grid` (so at
+    most ``max_spp``). Error estimates are noisy (the pilot is 32 samples): the margin and
+    the clamp bound the overshoot of an over-estimate, an under-estimate costs one round."""
+    ratio = np.nan_to_num(np.asarray(rel, np.float64) / target, nan=np.inf, posinf=np.inf)
+    with np.errstate(over="ignore", invalid="ignore"):
+        need = count * np.minimum(ratio * ratio * SAFETY, float(MAX_GROWTH))
+    need = np.maximum(np.ceil(need), count + 1)
+    idx = np.minimum(np.searchsorted(grid, need, side="left"), len(grid) - 1)
+    return grid[idx]
+
+
 def estimate_irradiance(mi_scene, points: np.ndarray, normals: np.ndarray, *, target_rel_error: float = 0.02,
                         min_spp: int = 32, max_spp: int = 4096, seed: int = 0,
-                        batch_lanes: int = 2**21) -> IrradianceEstimate:
+                        batch_lanes: int = 2**21, glossy: str = "estimate", schedule: str = "predict",
+                        stop_on: str = "luminance") -> IrradianceEstimate:
     """Irradiance at query points (positions [M,3], normals [M,3]) of a loaded Mitsuba scene.
 
-    Samples each valid point until the luminance relative standard error is at most
+    Samples each valid point until its relative standard error (``stop_on``) is at most
     ``target_rel_error`` or ``max_spp`` samples were spent (``min_spp = max_spp``: fixed
-    spp). See the module docstring for the estimator, the probe check and the schedule.
+    spp). See the module docstring for the estimators, the probe check and the schedule.
+
+    glossy: ``"estimate"`` (default) estimates points on non-Lambertian surfaces with the
+        BSDF-independent gather estimator; ``"reject"`` rejects them with reason ``glossy``
+        (the behaviour before it existed); ``"all"`` sends every valid point, Lambertian ones
+        too, to the gather estimator (for validation: slower than the probe estimator).
+    schedule: ``"predict"`` (default: per-point totals predicted from the current error) or
+        ``"doubling"`` (every round doubles the sample count; kept for comparison).
+    stop_on: ``"luminance"`` (default: the luminance relative error) or ``"channels"`` (the
+        largest per-channel relative error, see `CHANNEL_FLOOR`).
     """
     t_start = time.perf_counter()
     if not target_rel_error > 0:
@@ -283,6 +414,10 @@ def estimate_irradiance(mi_scene, points: np.ndarray, normals: np.ndarray, *, ta
         raise ValueError(f"batch_lanes must be >= 1, got {batch_lanes}")
     if seed < 0:
         raise ValueError(f"seed must be >= 0, got {seed}")
+    for name, value, allowed in (("glossy", glossy, GLOSSY_MODES), ("schedule", schedule, SCHEDULES),
+                                 ("stop_on", stop_on, STOP_ON)):
+        if value not in allowed:
+            raise ValueError(f"{name} must be one of {', '.join(map(repr, allowed))}, got {value!r}")
     p, n = _check_inputs(points, normals)
     m = len(p)
     tracer = _Tracer(mi_scene)
@@ -294,40 +429,61 @@ def estimate_irradiance(mi_scene, points: np.ndarray, normals: np.ndarray, *, ta
     for start in range(0, m, batch_lanes):
         sl = slice(start, min(m, start + batch_lanes))
         reason[sl], le[sl], rho[sl], lambertian[sl] = tracer.probe(p[sl], n[sl])
-    reason[(reason == REJECT_OK) & ~lambertian] = REJECT_GLOSSY
+    # route: the probe estimator divides by ρ, so "black" concerns its points only
+    gather = ~lambertian if glossy != "all" else np.ones(m, bool)
+    black = ~(rho.min(axis=1) >= BLACK_ALBEDO)
+    if glossy == "reject":  # the rule before the gather estimator existed: black, then glossy
+        reason[(reason == REJECT_OK) & black] = REJECT_BLACK
+        reason[(reason == REJECT_OK) & gather] = REJECT_GLOSSY
+    else:
+        reason[(reason == REJECT_OK) & black & ~gather] = REJECT_BLACK
     valid = reason == REJECT_OK
+    route_glossy = valid & gather
 
     s1 = np.zeros((m, 3))  # Σx per channel
     s2 = np.zeros((m, 3))  # Σx² per channel
     sy2 = np.zeros(m)  # Σ Y² of per-sample luminance
     count = np.zeros(m, np.int64)
+    total = np.where(valid, min_spp, 0).astype(np.int64)  # per-point sample total after this round
+    grid = spp_grid(min_spp, max_spp)
     todo = np.flatnonzero(valid)
-    done_at, total, launch, rounds = 0, min_spp, 0, 0
+    launch, rounds = 0, 0
     while todo.size:
-        add = total - done_at
-        chunk = min(add, batch_lanes)
-        group = max(1, batch_lanes // chunk)
-        for g in range(0, todo.size, group):
-            ids = todo[g:g + group]
-            for s0 in range(0, add, chunk):
-                k = min(chunk, add - s0)
-                a1, a2, ay2 = tracer.sample(p[ids], n[ids], le[ids], rho[ids], k, _launch_seed(seed, launch))
-                launch += 1
-                # a NaN or inf sample makes its point's sums non-finite (finite float32 samples
-                # cannot overflow a float64 sum)
-                bad = ~(np.isfinite(a2).all(1) & np.isfinite(ay2))
-                if bad.any():
-                    raise FloatingPointError(f"Mitsuba returned non-finite radiance samples at {int(bad.sum())} "
-                                             f"query points (first at index {int(ids[bad][0])})")
-                s1[ids] += a1
-                s2[ids] += a2
-                sy2[ids] += ay2
-        count[todo] = total
-        done_at = total
+        add = total[todo] - count[todo]
+        # one launch per (estimator, added samples): the sample count of a launch is a single
+        # opaque scalar, so groups of any size reuse the same kernels
+        for kind, k_add in sorted(set(zip(route_glossy[todo].tolist(), add.tolist(), strict=True))):
+            members = todo[(route_glossy[todo] == kind) & (add == k_add)]
+            chunk = min(k_add, batch_lanes)
+            group = max(1, batch_lanes // chunk)
+            for g in range(0, members.size, group):
+                ids = members[g:g + group]
+                for s0 in range(0, k_add, chunk):
+                    k = min(chunk, k_add - s0)
+                    lseed = _launch_seed(seed, launch)
+                    if kind:
+                        a1, a2, ay2 = tracer.sample_glossy(p[ids], n[ids], k, lseed)
+                    else:
+                        a1, a2, ay2 = tracer.sample(p[ids], n[ids], le[ids], rho[ids], k, lseed)
+                    launch += 1
+                    # a NaN or inf sample makes its point's sums non-finite (finite float32 samples
+                    # cannot overflow a float64 sum)
+                    bad = ~(np.isfinite(a2).all(1) & np.isfinite(ay2))
+                    if bad.any():
+                        raise FloatingPointError(f"Mitsuba returned non-finite radiance samples at {int(bad.sum())} "
+                                                 f"query points (first at index {int(ids[bad][0])})")
+                    s1[ids] += a1
+                    s2[ids] += a2
+                    sy2[ids] += ay2
+        count[todo] = total[todo]
         rounds += 1
-        rel = _relative_error(s1[todo], sy2[todo], count[todo])
-        todo = todo[(rel > target_rel_error) & (count[todo] < max_spp)]
-        total = min(2 * total, max_spp)
+        err = _stop_error(s1[todo], s2[todo], sy2[todo], count[todo], stop_on)
+        more = (err > target_rel_error) & (count[todo] < max_spp)
+        todo, err = todo[more], err[more]
+        if schedule == "doubling":
+            total[todo] = np.minimum(2 * count[todo], max_spp)
+        else:
+            total[todo] = _predicted_totals(count[todo], err, target_rel_error, grid)
 
     with np.errstate(invalid="ignore", divide="ignore"):
         nn = count[:, None].astype(np.float64)
@@ -342,7 +498,7 @@ def estimate_irradiance(mi_scene, points: np.ndarray, normals: np.ndarray, *, ta
     return IrradianceEstimate(irradiance=mean.astype(np.float32), stderr=se.astype(np.float32),
                               spp=count.astype(np.uint32), valid=valid, reject_reason=reason, paths=paths,
                               seconds=time.perf_counter() - t_start, rel_error=rel.astype(np.float32),
-                              rounds=rounds)
+                              rounds=rounds, glossy=route_glossy)
 
 
 def _relative_error(s1: np.ndarray, sy2: np.ndarray, count: np.ndarray) -> np.ndarray:
@@ -353,3 +509,18 @@ def _relative_error(s1: np.ndarray, sy2: np.ndarray, count: np.ndarray) -> np.nd
         var = np.maximum(sy2 - sy1 * sy1 / nn, 0.0) / (nn - 1)
         rel = np.sqrt(var / nn) / (sy1 / nn)
     return np.where(sy2 == 0, 0.0, rel)
+
+
+def _stop_error(s1: np.ndarray, s2: np.ndarray, sy2: np.ndarray, count: np.ndarray, stop_on: str) -> np.ndarray:
+    """The error the schedule stops on: luminance relative error, or (``channels``) the largest
+    channel standard error over max(channel mean, `CHANNEL_FLOOR` · luminance mean)."""
+    lum = _relative_error(s1, sy2, count)
+    if stop_on == "luminance":
+        return lum
+    nn = count.astype(np.float64)[:, None]
+    with np.errstate(invalid="ignore", divide="ignore"):
+        se = np.sqrt(np.maximum(s2 - s1 * s1 / nn, 0.0) / (nn - 1) / nn)
+        floor = CHANNEL_FLOOR * (s1 @ LUMINANCE)[:, None] / nn
+        rel = se / np.maximum(s1 / nn, floor)
+    rel = np.where(se == 0, 0.0, rel)
+    return np.maximum(rel.max(axis=1), lum)

@@ -11,6 +11,16 @@ What it produces (``gi-bench render SCENE.usd --out DIR``) is one scene folder o
     The data-contract files. Query points the probe check rejects (and points on glossy
     surfaces, see below) are dropped from both ``queries.parquet`` and
     ``ground_truth.parquet``; their ids stay unused and they are counted per reason.
+``views/<view_id>.json``, ``.exr``, ``.png``, ``_pt.exr``, ``_pt.png``
+    ``--views K`` (default 1) cameras at ``--resolution WxH`` (default 256x256): each pixel's
+    primary hit on a Lambertian surface is a query point appended to queries.parquet after
+    the sampled ones (``view_id`` = the view's index, ``px``/``py`` its pixel, query ids
+    continuing) with its reference in ground_truth.parquet, at the same estimator settings;
+    the shaded raster with AOVs (EXR), a PNG preview and a conventional ``mi.render``
+    image at ``--pt-spp`` (default 64; 0 skips it). Cameras: `place_cameras` in the rooms of
+    a gi-bench scene; a scene without rooms (any third-party USD) gets cameras around its
+    bounds looking at the centre, or inside it when the outside shows no surface fronts
+    (`place_cameras_without_rooms`). Rejected pixels are absent and counted in the view JSON.
 ``meta.json``
     Content statistics (`RenderedSceneMeta`): triangles, meshes, lights by kind, glossiness,
     bounds, how the point sets were drawn, reference statistics with the dropped queries per
@@ -19,8 +29,9 @@ What it produces (``gi-bench render SCENE.usd --out DIR``) is one scene folder o
     Timings of this run (stages, renderer throughput, dates, host): not content.
 
 Random streams: purpose ``k`` draws from ``np.random.default_rng(SeedSequence([seed, k]))``
-with k = 0 scene points, 1 query points, 2 the renderer's seed; so the queries do not
-change when ``--scene-points`` does, and a run is a pure function of (file, settings).
+with k = 0 scene points, 1 query points, 2 the renderer's seed, 3 the cameras, 4 the views'
+estimator seeds; so the queries do not change when ``--scene-points`` or ``--views`` do,
+and a run is a pure function of (file, settings).
 
 Query points
 ------------
@@ -89,9 +100,11 @@ from gi_bench.dataset.layout import (
     SCENE_POINTS_NAME,
     SCENE_USD_NAME,
     TRASH_PREFIX,
+    VIEWS_DIR_NAME,
+    is_view_id,
 )
 from gi_bench.dataset.manifest import FileRecord, PointStats, canonical_json, plain
-from gi_bench.dataset.schema import FORMAT_VERSION
+from gi_bench.dataset.schema import FORMAT_VERSION, NOT_A_VIEW
 from gi_bench.errors import UsageError
 
 DEFAULT_NUM_QUERIES = 65536
@@ -102,6 +115,13 @@ MAX_QUERIES = 2**32  # query ids are uint32
 PURPOSE_SCENE_POINTS = 0
 PURPOSE_QUERIES = 1
 PURPOSE_REFERENCES = 2
+PURPOSE_CAMERAS = 3
+PURPOSE_VIEW_SEEDS = 4
+
+DEFAULT_VIEWS = 1
+DEFAULT_RESOLUTION = (256, 256)
+DEFAULT_PT_SPP = 64
+MAX_VIEWS = 64
 
 NORMAL_ZERO = 1e-6  # a normal shorter than this has no direction
 NORMAL_TOLERANCE = 1e-2  # |length - 1| up to this is normalized silently
@@ -111,6 +131,7 @@ RUN_KIND = "gi-bench-render-run"
 # Every file this command writes into DIR; --overwrite replaces only folders holding nothing else.
 RENDER_FILES: tuple[str, ...] = (SCENE_USD_NAME, SCENE_POINTS_NAME, QUERIES_NAME, GROUND_TRUTH_NAME,
                                  META_NAME, RUN_LOG_NAME)
+RENDER_DIRS: tuple[str, ...] = (VIEWS_DIR_NAME,)  # holding only view files (`is_view_file_name`)
 POSITION_COLUMNS: tuple[str, ...] = ("x", "y", "z", "nx", "ny", "nz")
 ALBEDO_COLUMNS: tuple[str, ...] = ("albedo_r", "albedo_g", "albedo_b")
 
@@ -140,6 +161,10 @@ class RenderConfig:
     seed: int = 0
     allow_dark: bool = False
     overwrite: bool = False
+    views: int = DEFAULT_VIEWS
+    width: int = DEFAULT_RESOLUTION[0]
+    height: int = DEFAULT_RESOLUTION[1]
+    pt_spp: int = DEFAULT_PT_SPP
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "scene", Path(self.scene))
@@ -181,6 +206,14 @@ class RenderConfig:
             problems.append(f"--seed must be an integer in [0, 2^63), got {self.seed!r}; pass a non-negative seed")
         if not str(self.out) or str(self.out) == ".":
             problems.append("--out must name the folder to create; pass a new folder path")
+        if not _is_int(self.views) or not 0 <= self.views <= MAX_VIEWS:
+            problems.append(f"--views must be an integer in [0, {MAX_VIEWS}], got {self.views!r}; pass e.g. 1")
+        if not (_is_int(self.width) and _is_int(self.height) and 1 <= self.width <= 8192
+                and 1 <= self.height <= 8192):
+            problems.append(f"--resolution must be WxH with 1 <= W, H <= 8192, got {self.width!r}x{self.height!r}; "
+                            "pass e.g. 256x256")
+        if not _is_int(self.pt_spp) or self.pt_spp < 0:
+            problems.append(f"--pt-spp must be an integer >= 0, got {self.pt_spp!r}; pass e.g. 64 (0 skips the image)")
         return problems
 
     def settings(self) -> dict:
@@ -194,6 +227,9 @@ class RenderConfig:
             "max_spp": int(self.max_spp),
             "seed": int(self.seed),
             "allow_dark": bool(self.allow_dark),
+            "views": int(self.views),
+            "resolution": [int(self.width), int(self.height)],
+            "pt_spp": int(self.pt_spp),
         }
 
 
@@ -403,6 +439,7 @@ class RenderedSceneMeta:
     conversion_warnings: list[str]
     files: dict[str, FileRecord]  # every file but meta.json and run.json
     kind: str = META_KIND
+    views: list[dict] = field(default_factory=list)  # `gi_bench.dataset.scene_views.view_meta` per view
 
     def to_json(self) -> str:
         return canonical_json(plain(dataclasses.asdict(self)))
@@ -416,10 +453,11 @@ class RenderedSceneMeta:
         except json.JSONDecodeError as exc:
             raise UsageError(f"{source} is not valid JSON ({exc})") from None
         names = [f.name for f in dataclasses.fields(cls)]
-        missing = [n for n in names if n not in data] if isinstance(data, dict) else names
+        optional = {"views": []}  # absent in folders of format 1.0
+        missing = [n for n in names if n not in data and n not in optional] if isinstance(data, dict) else names
         if missing:
             raise UsageError(f"{source} is not a gi-bench rendered scene meta: missing {', '.join(missing)}")
-        meta = cls(**{n: data[n] for n in names})
+        meta = cls(**{n: data.get(n, optional.get(n)) for n in names})
         meta.scene_points = PointStats(**meta.scene_points)
         meta.files = {k: FileRecord(**v) for k, v in meta.files.items()}
         return meta
@@ -436,14 +474,19 @@ class RenderReport:
     rel_error_p95: float
     warnings: list[str] = field(default_factory=list)
     wall_s: float = 0.0
+    views: int = 0
+    view_queries: int = 0  # view raster pixels kept as query points
+    pt_s: float = 0.0  # wall seconds of the views' path-traced images
 
     def summary_line(self) -> str:
         dropped = sum(self.dropped.values())
         reasons = ", ".join(f"{v} {k}" for k, v in sorted(self.dropped.items()) if v)
+        views = (f"; {self.views} view(s), {self.view_queries} pixel queries, path-traced in {self.pt_s:.2f} s"
+                 if self.views else "")
         return (f"rendered {self.queries_kept} of {self.queries_in} queries into {str(self.out)!r} "
                 f"({dropped} dropped{': ' + reasons if reasons else ''}; median {self.spp_median:.0f} spp, "
                 f"p95 relative error {100 * self.rel_error_p95:.2f}%; {self.scene_points} scene points; "
-                f"{len(self.warnings)} reader warning(s)) in {self.wall_s:.1f} s")
+                f"{len(self.warnings)} reader warning(s){views}) in {self.wall_s:.1f} s")
 
 
 def _stderr_warning(text: str) -> None:
@@ -467,19 +510,40 @@ def _check_out(config: RenderConfig) -> None:
         if entries and not config.overwrite:
             raise UsageError(f"--out {str(out)!r} is not empty ({len(entries)} entries); "
                              "pass --overwrite to replace a folder gi-bench render wrote, or choose a new folder")
-        foreign = [name for name in entries
-                   if name not in RENDER_FILES or not (out / name).is_file() or (out / name).is_symlink()]
+        foreign = [name for name in entries if not _own_entry(out / name)]
         if foreign:
             shown = ", ".join(foreign[:3]) + (", ..." if len(foreign) > 3 else "")
             raise UsageError(f"--out {str(out)!r} holds {len(foreign)} entries that gi-bench render does not write "
                              f"({shown}); --overwrite replaces only a folder of its own files, choose another --out")
 
 
+def _own_entry(path: Path) -> bool:
+    """Whether `path` (an entry of --out) is something gi-bench render writes."""
+    if path.is_symlink():
+        return False
+    if path.name in RENDER_FILES:
+        return path.is_file()
+    if path.name in RENDER_DIRS and path.is_dir():
+        return all(p.is_file() and not p.is_symlink() and is_view_file_name(p.name) for p in path.iterdir())
+    return False
+
+
+def is_view_file_name(name: str) -> bool:
+    """A file name `write_view` writes: ``view_NN`` + ``.json``/``.exr``/``.png``/``_pt.exr``/``_pt.png``."""
+    for suffix in ("_pt.exr", "_pt.png", ".json", ".exr", ".png"):
+        if name.endswith(suffix) and is_view_id(name[: -len(suffix)]):
+            return True
+    return False
+
+
 def _commit(tmp: Path, final: Path) -> None:
     """Rename the complete scratch folder `tmp` to `final` (replacing an empty or, after
     `_check_out` allowed it, a previous render folder)."""
-    for p in sorted(tmp.iterdir()):
-        fsync_file(p)
+    for p in sorted(tmp.rglob("*")):
+        if p.is_file():
+            fsync_file(p)
+        elif p.is_dir():
+            fsync_dir(p)
     fsync_dir(tmp)
     aside: Path | None = None
     if final.is_dir():
@@ -516,6 +580,7 @@ def render_usd(config: RenderConfig, warn: Callable[[str], None] | None = None) 
     scene without emitters (unless ``allow_dark``) or an existing folder; nothing is written
     then."""
     from gi_bench.dataset.io import write_ground_truth, write_queries, write_scene_points
+    from gi_bench.dataset.scene_views import view_meta, view_rows, view_timings, write_scene_views
     from gi_bench.points import sample_query_points, sample_scene_points
     from gi_bench.render.ground_truth import ReferenceSettings, query_ground_truth
     from gi_bench.render.mitsuba_scene import ConversionWarning, to_mitsuba
@@ -615,6 +680,30 @@ def render_usd(config: RenderConfig, warn: Callable[[str], None] | None = None) 
                          f"(dropped: {reasons}); {hint}")
     t = lap("references_s", t)
 
+    # views: the same estimator settings, seeds of their own; rows follow the sampled queries
+    views: list = []
+    if config.views > 0:
+        from gi_bench.dataset.scene_views import ViewSettings, render_scene_views
+        from gi_bench.render.views import place_cameras
+
+        try:
+            cameras = place_cameras(scene, int(config.views), purpose_rng(config.seed, PURPOSE_CAMERAS), converted)
+        except ValueError as exc:
+            raise UsageError(f"cannot place {config.views} camera(s) in {str(config.scene)!r}: {exc}; "
+                             "pass --views 0 to render no views") from None
+        view_seeds = [int(s) for s in np.random.SeedSequence([int(config.seed), PURPOSE_VIEW_SEEDS])
+                      .generate_state(len(cameras), np.uint32)]
+        view_config = ViewSettings(views=int(config.views), width=int(config.width), height=int(config.height),
+                                   pt_spp=int(config.pt_spp), target_rel_error=float(config.target_rel_error),
+                                   min_spp=int(config.min_spp), max_spp=int(config.max_spp))
+        views = render_scene_views(converted, cameras, view_config, view_seeds)
+    try:
+        rows = view_rows(views, first_query_id=int(query_id.max()) + 1 if len(query_id) else 0)
+    except ValueError as exc:
+        raise UsageError(f"no room for the views' query ids: {exc}; pass --views 0 or use smaller query_id "
+                         "values in the queries file") from None
+    t = lap("views_s", t)
+
     stats = {k: v for k, v in gt.stats.items() if k not in ("timing", "backend")}
     backend = gt.stats.get("backend", {})
     stats["renderer"] = {k: backend.get(k) for k in ("variant", "mitsuba_version", "drjit_version", "device")}
@@ -662,10 +751,18 @@ def render_usd(config: RenderConfig, warn: Callable[[str], None] | None = None) 
     try:
         write_usd(scene, tmp / SCENE_USD_NAME, provenance)
         write_scene_points(tmp / SCENE_POINTS_NAME, scene_points.values)
-        write_queries(tmp / QUERIES_NAME, values[kept], query_id[kept])
-        write_ground_truth(tmp / GROUND_TRUTH_NAME, query_id[kept], irradiance, stderr, spp)
+        n = len(kept)
+        write_queries(tmp / QUERIES_NAME, np.concatenate([values[kept], rows.values]),
+                      np.concatenate([query_id[kept], rows.query_id]),
+                      view_id=np.concatenate([np.full(n, NOT_A_VIEW, np.int16), rows.view_id]),
+                      px=np.concatenate([np.full(n, NOT_A_VIEW, np.int32), rows.px]),
+                      py=np.concatenate([np.full(n, NOT_A_VIEW, np.int32), rows.py]))
+        write_ground_truth(tmp / GROUND_TRUTH_NAME, np.concatenate([query_id[kept], rows.query_id]),
+                           np.concatenate([irradiance, rows.irradiance]), np.concatenate([stderr, rows.stderr]),
+                           np.concatenate([spp, rows.spp]))
         files = {name: FileRecord(sha256=sha256_file(tmp / name), bytes=(tmp / name).stat().st_size)
                  for name in (SCENE_USD_NAME, SCENE_POINTS_NAME, QUERIES_NAME, GROUND_TRUTH_NAME)}
+        files.update(write_scene_views(tmp, views))
         meta = RenderedSceneMeta(
             gi_bench_version=__version__, format_version=FORMAT_VERSION,
             source={"path": str(config.scene.absolute()), "sha256": source_sha},
@@ -673,7 +770,7 @@ def render_usd(config: RenderConfig, warn: Callable[[str], None] | None = None) 
             materials=len(scene.materials), lights=lights, emissive_meshes=int(emissive),
             any_glossy=bool(scene.any_glossy), bounds={"min": [float(v) for v in lo], "max": [float(v) for v in hi]},
             scene_points=sp_stats, queries=queries_meta, references=plain(stats), reader_warnings=reader_warnings,
-            conversion_warnings=conversion_warnings, files=files,
+            conversion_warnings=conversion_warnings, files=files, views=view_meta(views, rows),
         )
         (tmp / META_NAME).write_text(meta.to_json(), encoding="utf-8")
         lap("write_s", t)
@@ -681,7 +778,7 @@ def render_usd(config: RenderConfig, warn: Callable[[str], None] | None = None) 
         run = {
             "kind": RUN_KIND, "gi_bench_version": __version__, "started_utc": started, "finished_utc": _utc_now(),
             "host": socket.gethostname(), "pid": os.getpid(), "wall_s": round(wall, 4), "stages": timing,
-            "references": gt.stats.get("timing"), "renderer": backend,
+            "references": gt.stats.get("timing"), "views": view_timings(views), "renderer": backend,
         }
         atomic_write_text(tmp / RUN_LOG_NAME, canonical_json(plain(run)))
         _commit(tmp, out)
@@ -696,7 +793,8 @@ def render_usd(config: RenderConfig, warn: Callable[[str], None] | None = None) 
                         queries_kept=int(len(kept)), dropped=dict(sorted(dropped.items())),
                         spp_median=float(stats.get("spp_median", 0.0)),
                         rel_error_p95=float(stats.get("rel_error_p95", 0.0)),
-                        warnings=reader_warnings, wall_s=time.perf_counter() - t0)
+                        warnings=reader_warnings, wall_s=time.perf_counter() - t0, views=len(views),
+                        view_queries=int(len(rows.query_id)), pt_s=float(sum(r.pt_seconds for r in views)))
 
 
 __all__ = [

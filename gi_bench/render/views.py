@@ -206,8 +206,11 @@ def _try_camera(scene: Scene, room: Room, pieces: np.ndarray, rng: np.random.Gen
     return pos, target
 
 
-def place_cameras(scene: Scene, k: int, rng: np.random.Generator) -> list[Camera]:
+def place_cameras(scene: Scene, k: int, rng: np.random.Generator, converted=None) -> list[Camera]:
     """k cameras inside the scene's rooms (rules: module docstring), a pure function of rng.
+
+    A scene without rooms (third-party USD) gets `place_cameras_without_rooms` instead,
+    which needs the scene's `MitsubaScene` (`converted`; made here when not given).
 
     Rooms with lights on are used first, round-robin from the largest; a room where no valid
     spot is found in `ATTEMPTS_PER_ROOM` draws is skipped. Every camera is at eye height
@@ -222,7 +225,7 @@ def place_cameras(scene: Scene, k: int, rng: np.random.Generator) -> list[Camera
     if k == 0:
         return []
     if not scene.rooms:
-        raise ValueError(f"{_scene_label(scene)} has no rooms to place cameras in")
+        return place_cameras_without_rooms(scene, k, rng, converted)
     lit = sorted((r for r in scene.rooms if r.lights_on), key=lambda r: (-r.area, r.index))
     dark = sorted((r for r in scene.rooms if not r.lights_on), key=lambda r: (-r.area, r.index))
     order = lit + dark
@@ -257,6 +260,112 @@ def place_cameras(scene: Scene, k: int, rng: np.random.Generator) -> list[Camera
                               room=room.index))
         placed.append(pos)
         next_room += 1
+    return cameras
+
+
+# --- camera placement without rooms (third-party scenes) ----------------------------------------
+
+ORBIT_FOV = 50.0  # degrees, vertical
+ORBIT_ELEVATION = (15.0, 35.0)  # degrees above the horizon
+ORBIT_MARGIN = 1.15  # the bounding sphere fills 1 / margin of the vertical field of view
+MIN_CONTENT_FRACTION = 0.05  # of a coarse raster's pixels that must see the front of scene surfaces
+INTERIOR_CONTENT_FRACTION = 0.5
+AIR_RAYS = 64
+COARSE = (32, 24)
+ATTEMPTS_WITHOUT_ROOMS = 24
+
+
+def _content_fraction(converted, camera: Camera) -> float:
+    """Fraction of a coarse raster of `camera` that sees the front of a scene surface (not a light
+    prim; glossy surfaces count: they are content, though they give no query pixels)."""
+    dirs = pixel_directions(camera, *COARSE)
+    hits = _primary_hits(converted, np.asarray(camera.position, np.float64), dirs)
+    is_light = np.array([g.kind == "light" for g in converted.groups] + [False], bool)[hits.group]
+    facing = np.einsum("ij,ij->i", hits.n, dirs) < 0.0
+    return float((hits.valid & facing & ~is_light).mean())
+
+
+def _in_open_air(converted, p: np.ndarray, clearance: float) -> bool:
+    """No surface within `clearance` of p, and no ray from p meets the back of a surface
+    (which it would inside a closed solid or behind a one-sided wall)."""
+    dirs = _SHELL_AIR
+    hits = _primary_hits(converted, p, dirs)
+    facing = np.einsum("ij,ij->i", hits.n, dirs) < 0.0
+    return bool(not (hits.valid & ~facing).any() and not (hits.valid & (hits.t < clearance)).any())
+
+
+_SHELL_AIR = _fibonacci_sphere(AIR_RAYS)
+
+
+def place_cameras_without_rooms(scene: Scene, k: int, rng: np.random.Generator, converted=None) -> list[Camera]:
+    """k cameras for a scene that has no rooms (e.g. a third-party USD asset), from rng.
+
+    First around the scene: on a sphere about the centre of the bounds, outside the
+    bounding sphere (so never inside geometry), at `ORBIT_ELEVATION` above the horizon,
+    evenly spread in azimuth (with jitter), looking at the centre with a `ORBIT_FOV`
+    vertical field of view wide enough to frame the whole bounding sphere. A camera is
+    kept when at least `MIN_CONTENT_FRACTION` of a coarse raster sees the front of a scene
+    surface (not a light prim). A scene seen only from behind from outside (an interior authored with
+    inward-facing walls) gets cameras inside instead: random points in the bounds that are
+    in open air (`AIR_RAYS` rays see only front faces, none nearer than 2 % of the scene's
+    size) looking horizontally-ish in a random direction, kept when at least
+    `INTERIOR_CONTENT_FRACTION` of the coarse raster sees such surfaces. Raises
+    ValueError naming the scene when neither works.
+    """
+    if k <= 0:
+        return []
+    if converted is None:
+        from gi_bench.render.mitsuba_scene import to_mitsuba
+
+        converted = to_mitsuba(scene, allow_dark=True)
+    lo, hi = (np.asarray(b, np.float64) for b in scene.bounds())
+    centre = 0.5 * (lo + hi)
+    radius = max(0.5 * float(np.linalg.norm(hi - lo)), 1e-3)
+    distance = ORBIT_MARGIN * radius / math.sin(math.radians(ORBIT_FOV) / 2)
+    cameras: list[Camera] = []
+    for i in range(k):
+        found = None
+        for _ in range(ATTEMPTS_WITHOUT_ROOMS):
+            az = 2 * math.pi * (i + rng.uniform(0.0, 1.0)) / k
+            el = math.radians(rng.uniform(*ORBIT_ELEVATION))
+            offset = distance * np.array([math.cos(el) * math.cos(az), math.cos(el) * math.sin(az), math.sin(el)])
+            cam = Camera(name=f"camera_{i}", position=tuple(float(v) for v in centre + offset),
+                         target=tuple(float(v) for v in centre), up=(0.0, 0.0, 1.0), fov_deg=ORBIT_FOV)
+            if _content_fraction(converted, cam) >= MIN_CONTENT_FRACTION:
+                found = cam
+                break
+        if found is None:
+            break
+        cameras.append(found)
+    if len(cameras) == k:
+        return cameras
+
+    # inside: the exterior shows no content (or too little of it)
+    cameras = []
+    clearance = 0.02 * 2 * radius
+    size = hi - lo
+    for i in range(k):
+        found = None
+        for _ in range(ATTEMPTS_PER_ROOM):
+            pos = lo + size * rng.uniform(0.1, 0.9, 3)
+            az = rng.uniform(0.0, 2 * math.pi)
+            pitch = math.radians(rng.uniform(*PITCH_RANGE))
+            look = np.array([math.cos(pitch) * math.cos(az), math.cos(pitch) * math.sin(az), -math.sin(pitch)])
+            fov = float(rng.uniform(*FOV_RANGE))
+            if any(np.linalg.norm(pos - np.asarray(c.position)) < CAMERA_SEPARATION * radius / 4 for c in cameras):
+                continue
+            if not _in_open_air(converted, pos, clearance):
+                continue
+            cam = Camera(name=f"camera_{i}", position=tuple(float(v) for v in pos),
+                         target=tuple(float(v) for v in pos + look), up=(0.0, 0.0, 1.0), fov_deg=fov)
+            if _content_fraction(converted, cam) >= INTERIOR_CONTENT_FRACTION:
+                found = cam
+                break
+        if found is None:
+            raise ValueError(f"{_scene_label(scene)} has no rooms, and no camera around it or inside it sees "
+                             f"enough of the front of its surfaces ({100 * MIN_CONTENT_FRACTION:.0f} % of the "
+                             f"view from outside, {100 * INTERIOR_CONTENT_FRACTION:.0f} % from inside)")
+        cameras.append(found)
     return cameras
 
 
@@ -577,18 +686,28 @@ def interior_mask(result: ViewResult, plane_tolerance: float = 0.01, normal_dot:
 
 def view_file_names(view_id: str) -> dict[str, str]:
     """Names (relative to the scene folder) of the files `write_view` writes for a view."""
-    return {"json": f"views/{view_id}.json", "exr": f"views/{view_id}.exr", "pt_exr": f"views/{view_id}_pt.exr",
-            "png": f"views/{view_id}.png", "pt_png": f"views/{view_id}_pt.png"}
+    from gi_bench.dataset.layout import view_file_names as names
+
+    return names(view_id)
 
 
 EXR_LAYERS: tuple[str, ...] = ("beauty", "albedo", "normal", "position", "depth", "emission", "irradiance",
                                "stderr", "spp", "pixel_class")
 
 
-def write_view(folder: str | Path, result: ViewResult) -> dict[str, Path]:
+RENDERER_KEYS: tuple[str, ...] = ("variant", "mitsuba_version", "drjit_version", "device")
+
+
+def write_view(folder: str | Path, result: ViewResult, view_index: int | None = None) -> dict[str, Path]:
     """Write a view's files under ``folder/views/`` (names: `view_file_names`); returns the paths.
 
-    The JSON is written last, so a view whose JSON exists has all its files.
+    view_index: the integer the view's raster rows carry in the ``view_id`` column of
+    queries.parquet (recorded beside the file-name id). The JSON holds content only (camera,
+    resolution, counts, estimator settings and noise statistics, path-traced spp and seed,
+    the renderer's variant and versions) and no wall times, thread counts or host paths, so
+    reruns on any executor write the same bytes; `ViewResult.stats["seconds"]` and
+    `ViewResult.pt_seconds` are for the caller's run log. The JSON is written last, so a
+    view whose JSON exists has all its files.
     """
     from gi_bench.dataset.atomic import atomic_write_text
     from gi_bench.render.exr import channel_names, write_exr, write_png_preview
@@ -610,6 +729,7 @@ def write_view(folder: str | Path, result: ViewResult) -> dict[str, Path]:
     record = {
         "format_version": VIEW_FORMAT_VERSION,
         "view_id": result.view_id,
+        "view_index": None if view_index is None else int(view_index),
         "camera": {k: (list(v) if isinstance(v, tuple) else v) for k, v in dataclasses.asdict(result.camera).items()},
         "resolution": {"width": result.width, "height": result.height},
         "pixel_convention": ("pinhole, vertical fov; px = column from the left, py = row from the top; one ray "
@@ -619,9 +739,8 @@ def write_view(folder: str | Path, result: ViewResult) -> dict[str, Path]:
         "ground_truth": {k: v for k, v in result.stats.items() if k not in ("seconds", "backend")},
         "path_traced": None if result.pt_image is None else {
             "integrator": "path", "max_depth": PT_MAX_DEPTH, "sampler": "independent", "pixel_filter": "box",
-            "spp": result.pt_spp, "seed": result.pt_seed, "seconds": result.pt_seconds},
-        "seconds": result.stats.get("seconds", {}),
-        "backend": result.stats.get("backend", {}),
+            "spp": result.pt_spp, "seed": result.pt_seed},
+        "renderer": {k: result.stats.get("backend", {}).get(k) for k in RENDERER_KEYS},
         "files": files,
         "exr_layers": {k: list(channel_names(k, 1 if v.ndim == 2 else v.shape[2])) for k, v in layers.items()},
         "png_exposure": exposure,

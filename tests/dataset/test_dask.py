@@ -20,10 +20,10 @@ import pytest
 distributed = pytest.importorskip("distributed")
 
 from gi_bench.dataset.executors import THREAD_ENV_VARS, DaskExecutor, check_dask_address  # noqa: E402
-from gi_bench.dataset.layout import GROUND_TRUTH_NAME, SCENE_FILES, DatasetLayout  # noqa: E402
+from gi_bench.dataset.layout import DatasetLayout  # noqa: E402
 from gi_bench.dataset.manifest import RunLog  # noqa: E402
 
-from .helpers import GI, gi, scene_hashes, scratch  # noqa: E402
+from .helpers import GI, expected_scene_files, gi, scene_file_names, scene_hashes, scratch  # noqa: E402
 
 N = 6  # tiny: train 0..3, val 1000000, test 1100000
 FAST_CONNECT = {**os.environ, "DASK_DISTRIBUTED__COMM__TIMEOUTS__CONNECT": "3s"}
@@ -49,7 +49,7 @@ def assert_same_as_reference(root: Path, reference: Path, ref_hashes: dict[str, 
     assert (root / "manifest.json").read_bytes() == (reference / "manifest.json").read_bytes()
     assert scratch(root) == []
     for sid in DatasetLayout(root).complete_scene_names():
-        assert sorted(p.name for p in (root / "scenes" / sid).iterdir()) == sorted(SCENE_FILES + (GROUND_TRUTH_NAME,))
+        assert scene_file_names(root / "scenes" / sid) == expected_scene_files("tiny")
 
 
 @pytest.fixture(scope="module")
@@ -63,7 +63,7 @@ def reference(tmp_path_factory) -> Path:
 @pytest.fixture(scope="module")
 def ref_hashes(reference) -> dict[str, str]:
     hashes = scene_hashes(reference)
-    assert len(hashes) == N * (len(SCENE_FILES) + 1)  # + ground_truth.parquet
+    assert len(hashes) == N * len(expected_scene_files("tiny"))  # + ground_truth.parquet and the views
     return hashes
 
 

@@ -19,13 +19,15 @@ import termios
 import time
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from gi_bench.dataset.atomic import DirectoryLock
-from gi_bench.dataset.layout import GROUND_TRUTH_NAME, LOCK_NAME, SCENE_FILES, DatasetLayout
+from gi_bench.dataset.layout import LOCK_NAME, SCENE_FILES, DatasetLayout
 from gi_bench.dataset.manifest import Manifest, RunLog, SceneMeta
+from gi_bench.generators.presets import get_preset
 
-from .helpers import GI, gi, scene_hashes, scratch
+from .helpers import GI, expected_scene_files, gi, scene_file_names, scene_hashes, scratch
 
 REF_SCENES = 6  # tiny: train 0..3, val 1000000, test 1100000
 
@@ -68,22 +70,31 @@ def test_reference_layout_and_manifest(reference, ref_hashes):
         "train": [f"train_{k:07d}" for k in range(4)], "val": ["val_1000000"], "test": ["test_1100000"],
     }
     assert manifest.files == ref_hashes  # every content file, nothing else
-    assert len(ref_hashes) == REF_SCENES * (len(SCENE_FILES) + 1)  # + ground_truth.parquet
+    assert len(ref_hashes) == REF_SCENES * len(expected_scene_files())  # + ground truth + views
+    assert len(expected_scene_files()) == len(SCENE_FILES) + 1 + 5  # tiny: one view of 5 files
     assert scratch(reference) == []
     # content files hold no run information; run.json does
     run_keys = {"wall_s", "host", "started_utc", "finished_utc", "workers", "pid", "run_id", "time", "date"}
-    for path in [reference / "manifest.json", *(reference / "scenes").rglob("meta.json")]:
+    for path in [reference / "manifest.json", *(reference / "scenes").rglob("meta.json"),
+                 *(reference / "scenes").rglob("view_*.json")]:
         text = path.read_text()
         data = json.loads(text)
         assert not run_keys & _all_keys(data), path
+        assert "seconds" not in _all_keys(data) and "threads" not in _all_keys(data), path
+        if path.name != "meta.json" and path.name != "manifest.json":
+            continue  # view JSON keeps its own (readable) key order
         assert text == json.dumps(data, sort_keys=True, indent=2) + "\n"
     run = last_run(reference)
     assert run.status == "completed" and run.workers == 1
     assert {sid for sid, s in run.scenes.items() if s.status == "generated"} == set(manifest.scene_ids())
+    # the views' wall times (and the path-traced image's spp) are in run.json instead
+    for sid, s in run.scenes.items():
+        assert [v["view_id"] for v in s.views] == manifest.views[sid] == ["view_00"]
+        assert all(v["path_traced_s"] > 0 and v["pt_spp"] == 16 and v["ground_truth_s"] > 0 for v in s.views)
 
 
 def test_scene_meta_and_point_files(reference):
-    from gi_bench.dataset.io import read_queries, read_scene_points
+    from gi_bench.dataset.io import read_ground_truth, read_queries, read_query_table, read_scene_points
     from gi_bench.generators.presets import get_preset
 
     tiny = get_preset("tiny")
@@ -96,9 +107,62 @@ def test_scene_meta_and_point_files(reference):
     assert len(meta.room_lights) == meta.rooms
     points = read_scene_points(folder / "scene_points.parquet")
     qid, queries = read_queries(folder / "queries.parquet")
-    assert points.shape == (tiny.scene_points, 12) and queries.shape == (tiny.query_points, 9)
+    table = read_query_table(folder / "queries.parquet")
+    surface = table.surface
+    assert points.shape == (tiny.scene_points, 12) and queries.shape == (len(qid), 9)
     assert meta.scene_points.count == tiny.scene_points and meta.queries.count == tiny.query_points
-    assert (qid == range(tiny.query_points)).all()
+    # surface queries first (ids of the drawn points; probe-check drops leave gaps), then view rows
+    n_surface = meta.references["queries_kept"]
+    assert surface[:n_surface].all() and not surface[n_surface:].any()
+    assert set(qid[:n_surface]) <= set(range(tiny.query_points))
+    assert (table.px[:n_surface] == -1).all() and (table.py[:n_surface] == -1).all()
+    assert (qid[n_surface:] == tiny.query_points + np.arange(len(qid) - n_surface)).all()
+    gt = read_ground_truth(folder / "ground_truth.parquet")
+    assert np.array_equal(gt["query_id"], qid)
+
+
+def test_view_rows_files_and_hashes(reference, ref_hashes):
+    """The view raster rows: one per kept pixel, at the pixel's primary hit; files hashed."""
+    from gi_bench.dataset.io import read_ground_truth, read_query_table
+    from gi_bench.render.exr import read_exr
+    from gi_bench.render.views import PIXEL_CLASSES, PIXEL_QUERY, pixel_directions
+    from gi_bench.scene import Camera
+
+    tiny = get_preset("tiny")
+    manifest = Manifest.load(reference / "manifest.json")
+    for sid in manifest.scene_ids():
+        folder = reference / "scenes" / sid
+        meta = SceneMeta.load(folder / "meta.json")
+        assert scene_file_names(folder) == expected_scene_files() == sorted([*meta.files, "meta.json"])
+        for name, rec in meta.files.items():
+            assert ref_hashes[f"scenes/{sid}/{name}"] == rec.sha256 == manifest.files[f"scenes/{sid}/{name}"]
+        table = read_query_table(folder / "queries.parquet")
+        gt = read_ground_truth(folder / "ground_truth.parquet")
+        (view,) = meta.views
+        record = json.loads((folder / "views" / "view_00.json").read_text())
+        assert (record["view_id"], record["view_index"]) == ("view_00", 0) == (view["view_id"], view["view_index"])
+        assert record["resolution"] == {"width": tiny.view_width, "height": tiny.view_height}
+        assert record["ground_truth"]["estimator"]["target_rel_error"] == tiny.reference_target_rel_error
+        assert record["path_traced"]["spp"] == tiny.view_pt_spp
+        rows = np.flatnonzero(table.view_id == 0)
+        assert len(rows) == view["queries"] == record["counts"]["queries"] > 0.3 * tiny.view_width * tiny.view_height
+        assert view["query_id_first"] == table.query_id[rows[0]] and view["query_id_last"] == table.query_id[rows[-1]]
+        # rejected and non-query pixels are absent; all pixel classes add up
+        assert sum(view["pixels_by_class"][c] for c in PIXEL_CLASSES) == tiny.view_width * tiny.view_height
+        px, py = table.px[rows], table.py[rows]
+        assert (px >= 0).all() and (px < tiny.view_width).all() and (py >= 0).all() and (py < tiny.view_height).all()
+        layers = read_exr(folder / "views" / "view_00.exr")
+        assert (layers["pixel_class"][py, px] == PIXEL_QUERY).all()
+        assert int((layers["pixel_class"] == PIXEL_QUERY).sum()) == len(rows)
+        # the row's position is the pixel's primary hit: on the ray through the pixel centre
+        cam = Camera(**{k: tuple(v) if isinstance(v, list) else v for k, v in record["camera"].items()})
+        dirs = pixel_directions(cam, tiny.view_width, tiny.view_height)[py.astype(np.int64) * tiny.view_width + px]
+        depth = layers["depth"][py, px].astype(np.float64)
+        np.testing.assert_allclose(table.values[rows, :3], np.asarray(cam.position) + depth[:, None] * dirs,
+                                   atol=1e-4)
+        np.testing.assert_array_equal(layers["position"][py, px], table.values[rows, :3])
+        # the ground truth rows of the pixels are the EXR's irradiance at those pixels
+        np.testing.assert_array_equal(gt["irradiance"][rows], layers["irradiance"][py, px])
 
 
 def test_usd_provenance(reference):
@@ -139,6 +203,7 @@ def test_resume_redoes_only_missing_or_damaged_scenes(tmp_path, reference, ref_h
     stale.mkdir()
     (stale / "scene.usdc").write_bytes(b"half written")
     (root / ".trash-scenes-1-dead").mkdir()
+    (root / "scenes" / "train_0000003" / "views" / "view_00_pt.png").unlink()  # a missing view file
     kept = root / "scenes" / "train_0000002" / "queries.parquet"
     kept_stat = kept.stat()
 
@@ -147,7 +212,7 @@ def test_resume_redoes_only_missing_or_damaged_scenes(tmp_path, reference, ref_h
     assert r.returncode == 0, r.stderr
     run = last_run(root)
     generated = {sid for sid, s in run.scenes.items() if s.status == "generated"}
-    assert generated == {"train_0000001", "val_1000000"}
+    assert generated == {"train_0000001", "val_1000000", "train_0000003"}
     assert len(run.scenes) == REF_SCENES
     assert scene_hashes(root) == ref_hashes
     assert (root / "manifest.json").read_bytes() == (reference / "manifest.json").read_bytes()
@@ -158,8 +223,8 @@ def test_resume_redoes_only_missing_or_damaged_scenes(tmp_path, reference, ref_h
     # plain progress lines when stderr is not a terminal: one per scene plus a summary
     lines = [ln for ln in r.stderr.splitlines() if ln.startswith("gi-bench: [")]
     assert len(lines) == REF_SCENES
-    assert sum("skipped" in ln for ln in lines) == REF_SCENES - 2
-    assert "2 generated" in r.stderr.splitlines()[-1]
+    assert sum("skipped" in ln for ln in lines) == REF_SCENES - 3
+    assert "3 generated" in r.stderr.splitlines()[-1]
 
     # a complete dataset resumes without regenerating anything, quickly
     t1 = time.perf_counter()
@@ -203,8 +268,7 @@ def test_sigkill_loses_nothing_complete(tmp_path, reference, ref_hashes):
         # every folder with a final name is complete and identical to the uninterrupted run
         assert _complete(root), "no scene completed before the kill"
         for sid in _complete(root):
-            names = sorted(p.name for p in (root / "scenes" / sid).iterdir())
-            assert names == sorted(SCENE_FILES + (GROUND_TRUTH_NAME,)), sid
+            assert scene_file_names(root / "scenes" / sid) == expected_scene_files(), sid
         hashes = scene_hashes(root)
         assert all(ref_hashes[k] == v for k, v in hashes.items())
         if (root / "manifest.json").exists():  # only a finished run leaves a manifest

@@ -6,7 +6,7 @@ import pyarrow.parquet as pq
 import pytest
 
 from gi_bench.dataset.io import read_queries, read_scene_points, write_queries, write_scene_points
-from gi_bench.dataset.schema import QUERY_COLUMNS, SCENE_POINT_COLUMNS
+from gi_bench.dataset.schema import NOT_A_VIEW, QUERY_COLUMNS, QUERY_FILE_COLUMNS, SCENE_POINT_COLUMNS
 from gi_bench.errors import UsageError
 
 
@@ -29,8 +29,10 @@ def test_queries_round_trip_with_ids(tmp_path):
     v = _values(300, 9)
     write_queries(tmp_path / "q.parquet", v)
     schema = pq.read_schema(tmp_path / "q.parquet")
-    assert tuple(schema.names) == QUERY_COLUMNS
+    assert tuple(schema.names) == QUERY_FILE_COLUMNS  # view columns always present since format 1.1
     assert schema.field("query_id").type == pa.uint32()
+    assert schema.field("view_id").type == pa.int16() and schema.field("px").type == pa.int32()
+    assert (pq.read_table(tmp_path / "q.parquet").column("view_id").to_numpy() == NOT_A_VIEW).all()
     qid, out = read_queries(tmp_path / "q.parquet")
     np.testing.assert_array_equal(qid, np.arange(300, dtype=np.uint32))
     np.testing.assert_array_equal(out, v)

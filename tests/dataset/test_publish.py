@@ -10,8 +10,9 @@ from gi_bench.dataset.atomic import sha256_file
 from gi_bench.dataset.generate import GenerateConfig, generate_dataset
 from gi_bench.dataset.layout import GROUND_TRUTH_NAME
 from gi_bench.dataset.manifest import Manifest, SceneMeta
-from gi_bench.dataset.publish import publish_dataset
+from gi_bench.dataset.publish import PUBLIC_VIEW_KEYS, publish_dataset
 from gi_bench.errors import UsageError
+from gi_bench.generators.presets import get_preset
 
 
 @pytest.fixture(scope="module")
@@ -26,16 +27,24 @@ def test_publish_withholds_ground_truth_and_keeps_the_rest(dataset, tmp_path):
     assert src.ground_truth == "included"
     report = publish_dataset(dataset, tmp_path / "public")
     public = tmp_path / "public"
-    assert report.withheld_files == 3 and report.state == "withheld"
+    views = sum(len(v) for v in src.views.values())
+    assert views == 3 * get_preset("tiny").views
+    # per scene its ground truth; per view its EXR, PNG and path-traced pair (the JSON stays, rewritten)
+    assert report.withheld_files == 3 + 4 * views and report.state == "withheld"
     assert not list(public.rglob(GROUND_TRUTH_NAME))
+    assert sorted(p.name for p in public.rglob("views/*")) == sorted(f"{v}.json" for vs in src.views.values()
+                                                                     for v in vs)
+    for view_json in public.rglob("views/*.json"):
+        record = json.loads(view_json.read_text())
+        assert record["withheld"] is True and set(record) <= {*PUBLIC_VIEW_KEYS, "files", "withheld"}
     assert not (public / "run.json").exists()
     manifest = Manifest.load(public / "manifest.json")
     assert manifest.ground_truth == "withheld"
     assert manifest.validate(public) == []
     for rel, digest in src.files.items():
-        if rel.endswith(GROUND_TRUTH_NAME):
+        if rel.endswith(GROUND_TRUTH_NAME) or (rel.split("/")[-2] == "views" and not rel.endswith(".json")):
             assert rel not in manifest.files
-        elif not rel.endswith("meta.json"):
+        elif not rel.endswith(".json"):  # meta.json and view JSONs are rewritten
             assert manifest.files[rel] == digest == sha256_file(public / rel)  # inputs byte-identical
     for sid in manifest.scene_ids():
         meta = SceneMeta.load(public / "scenes" / sid / "meta.json")

@@ -17,13 +17,18 @@ from scipy import integrate, stats
 
 from gi_bench.render.backend import load_mitsuba
 from gi_bench.render.estimator import (
+    MAX_GROWTH,
     REJECT_BACK_FACING,
     REJECT_BLACK,
     REJECT_MISSED,
     REJECT_OCCLUDED,
     REJECT_OK,
     REJECT_REASONS,
+    SAFETY,
+    STEPS_PER_OCTAVE,
+    _predicted_totals,
     estimate_irradiance,
+    spp_grid,
 )
 
 mi, dr, _INFO = load_mitsuba()
@@ -249,20 +254,45 @@ def test_adaptive_sampling():
     est = estimate_irradiance(scene, p, n, target_rel_error=target, min_spp=lo, max_spp=hi, seed=9)
     assert est.valid.all()
     assert ((est.rel_error <= target) | (est.spp == hi)).all()
-    assert set(est.spp.tolist()) <= {lo * 2**k for k in range(8)}
+    assert set(est.spp.tolist()) <= set(spp_grid(lo, hi).tolist())
     assert est.paths == int(est.spp.sum())
     assert np.median(est.spp[:10]) < np.median(est.spp[10:])
-    assert est.rounds == int(np.log2(est.spp.max() // lo)) + 1
+    # predicted totals: few rounds, and no point far past what its error asked for (a point that
+    # needed one more round is at most one grid step (2^(1/4)) x SAFETY x (rel/target)² above)
+    assert 2 <= est.rounds <= 5, est.rounds
+    doubling = estimate_irradiance(scene, p, n, target_rel_error=target, min_spp=lo, max_spp=hi, seed=9,
+                                   schedule="doubling")
+    assert ((doubling.rel_error <= target) | (doubling.spp == hi)).all()
+    assert set(doubling.spp.tolist()) <= {lo * 2**k for k in range(8)}
+    assert doubling.rounds == int(np.log2(doubling.spp.max() // lo)) + 1
     # points done in a round stop there: the fixed-spp run shares the first launch exactly
     fixed = estimate_irradiance(scene, p, n, min_spp=lo, max_spp=lo, seed=9)
     assert (fixed.spp == lo).all() and fixed.rounds == 1 and fixed.paths == lo * len(p)
-    first = est.spp == lo
-    assert first.any()
-    np.testing.assert_array_equal(est.irradiance[first], fixed.irradiance[first])
-    assert not np.array_equal(est.irradiance[~first], fixed.irradiance[~first])
+    for run in (est, doubling):
+        first = run.spp == lo
+        assert first.any()
+        np.testing.assert_array_equal(run.irradiance[first], fixed.irradiance[first])
+        assert not np.array_equal(run.irradiance[~first], fixed.irradiance[~first])
     # max_spp binds when the target is out of reach
     capped = estimate_irradiance(scene, p, n, target_rel_error=1e-4, min_spp=lo, max_spp=100, seed=9)
+    assert (capped.spp == 100).all() and capped.rounds == 2 and (capped.rel_error > 1e-4).all()
+    capped = estimate_irradiance(scene, p, n, target_rel_error=1e-4, min_spp=lo, max_spp=100, seed=9,
+                                 schedule="doubling")
     assert (capped.spp == 100).all() and capped.rounds == 3 and (capped.rel_error > 1e-4).all()
+
+
+def test_spp_grid_and_prediction():
+    grid = spp_grid(32, 4096)
+    assert grid[0] == 32 and grid[-1] == 4096 and (np.diff(grid) > 0).all()
+    assert len(grid) == 7 * STEPS_PER_OCTAVE + 1 and 64 in grid and 2048 in grid
+    assert spp_grid(16, 16).tolist() == [16] and spp_grid(32, 100)[-1] == 100
+    count = np.array([32, 32, 32, 32, 256, 4000])
+    rel = np.array([0.051, 0.1, 1.0, np.nan, 0.06, 0.5])
+    out = _predicted_totals(count, rel, 0.05, grid)
+    assert out[0] == grid[np.searchsorted(grid, 33)]  # at least one grid step
+    assert out[1] == grid[np.searchsorted(grid, math.ceil(32 * 4 * SAFETY))]  # the prediction, rounded up
+    assert out[2] == out[3] == 32 * MAX_GROWTH  # growth clamp, also for an undefined error
+    assert out[4] >= 256 * 1.44 * SAFETY and out[5] == 4096  # rounded up onto the grid; capped at max_spp
 
 
 def test_small_batches_split_points_and_samples():
@@ -326,13 +356,18 @@ def test_probe_check_reason_codes():
     np.testing.assert_array_equal(alone.stderr, est.stderr[ok])
 
 
-def test_non_lambertian_query_surface_is_rejected_not_estimated():
+def test_non_lambertian_query_surface_is_estimated_or_rejected_on_request():
     scene = mi.load_dict({"type": "scene", "metal": {"type": "rectangle", "bsdf": {"type": "roughconductor"}},
                           "light": {"type": "rectangle", "emitter": {"type": "area"},
                                     "to_world": mi.ScalarTransform4f().translate([0, 0, 2]).rotate([1, 0, 0], 180)}})
-    est = estimate_irradiance(scene, np.zeros((1, 3)), np.array([[0, 0, 1.0]]), min_spp=8, max_spp=8)
+    p, n = np.zeros((1, 3)), np.array([[0, 0, 1.0]])
+    est = estimate_irradiance(scene, p, n, min_spp=8, max_spp=8, glossy="reject")
     assert not est.valid[0] and REJECT_REASONS[est.reject_reason[0]] == "glossy"
     assert np.isnan(est.irradiance[0]).all() and est.spp[0] == 0
+    est = estimate_irradiance(scene, p, n, min_spp=8, max_spp=8)  # default: the gather estimator
+    assert est.valid[0] and est.glossy[0] and est.spp[0] == 8 and (est.irradiance[0] > 0).all()
+    with pytest.raises(ValueError, match="glossy must be one of"):
+        estimate_irradiance(scene, p, n, glossy="skip")
 
 
 def test_bad_inputs():
@@ -372,6 +407,8 @@ def test_kernels_are_reused_across_rounds_and_calls():
     try:
         dr.kernel_history_clear()
         estimate_irradiance(scene, p[:37], n[:37], target_rel_error=0.03, min_spp=32, max_spp=512, seed=5)
+        # a launch of a single point (and a probe of one) must not bake its inputs in as literals
+        estimate_irradiance(scene, p[:1], n[:1], target_rel_error=0.03, min_spp=32, max_spp=512, seed=6)
         jit = [k for k in dr.kernel_history() if k["type"] == dr.KernelType.JIT]
     finally:
         dr.set_flag(dr.JitFlag.KernelHistory, False)

@@ -235,7 +235,10 @@ def test_sphere_light_emits_outward_only():
                   color=(1.0, 0.9, 0.8))
     ms = to_mitsuba(_floor_scene([light]))
     for direction in ((0, 0, 1), (1, 0, 0), (0, -1, 0)):
-        origin = np.array([0.0, 0.0, 1.5]) - 1.0 * np.asarray(direction)
+        # 2 mm off the axis: a ray exactly through a vertex of the tessellation (the pole) may slip
+        # between its triangles on some CPUs (seen with Embree on one Xeon); t changes by < 1e-5
+        side = np.cross(direction, (0.3, 0.5, 0.7))
+        origin = np.array([0.0, 0.0, 1.5]) - 1.0 * np.asarray(direction) + 2e-3 * side / np.linalg.norm(side)
         ray, si = _cast(ms, origin, direction)
         # the light is a triangle mesh with the analytic sphere's area: its surface is within 1 % of r
         assert abs(float(si.t[0]) - 0.8) < 0.01 * 0.2

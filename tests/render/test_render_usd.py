@@ -14,14 +14,15 @@ import pytest
 
 from gi_bench.cli import main
 from gi_bench.dataset.io import read_ground_truth, read_queries, read_scene_points
-from gi_bench.dataset.schema import GROUND_TRUTH_COLUMNS, QUERY_COLUMNS, SCENE_POINT_COLUMNS
+from gi_bench.dataset.schema import GROUND_TRUTH_COLUMNS, NOT_A_VIEW, QUERY_FILE_COLUMNS, SCENE_POINT_COLUMNS
 from gi_bench.errors import UsageError
 from gi_bench.render.render_usd import RenderConfig, RenderedSceneMeta, read_query_file
 
 SCRIPT = Path(sys.executable).with_name("gi-bench")
 GI = [str(SCRIPT)] if SCRIPT.exists() else [sys.executable, "-m", "gi_bench.cli"]
 FILES = {"scene.usdc", "scene_points.parquet", "queries.parquet", "ground_truth.parquet", "meta.json", "run.json"}
-FAST = ["--max-spp", "64", "--scene-points", "500"]
+FAST = ["--max-spp", "64", "--scene-points", "500", "--views", "0"]
+ONE_VIEW = ["--views", "1", "--resolution", "32x24", "--pt-spp", "4"]
 
 # The box room of the frame test, in gi-bench's frame (Z up, metres).
 ROOM = (4.0, 3.0, 2.5)
@@ -162,16 +163,18 @@ def _fails(capsys, argv: list[str]) -> str:
 
 def test_render_generated_scene_writes_a_consistent_folder(tiny_usd, tmp_path):
     out = tmp_path / "out"
-    proc = subprocess.run([*GI, "render", str(tiny_usd), "--out", str(out), "--num-queries", "2000", *FAST],
-                          capture_output=True, text=True, timeout=120)
+    proc = subprocess.run([*GI, "render", str(tiny_usd), "--out", str(out), "--num-queries", "2000", *FAST[:-2],
+                           *ONE_VIEW], capture_output=True, text=True, timeout=600)
     assert proc.returncode == 0, proc.stderr
-    assert "rendered" in proc.stdout and "Traceback" not in proc.stderr
-    assert {p.name for p in out.iterdir()} == FILES
+    assert "rendered" in proc.stdout and "1 view(s)" in proc.stdout and "Traceback" not in proc.stderr
+    assert {p.name for p in out.iterdir()} == FILES | {"views"}
+    assert sorted(p.name for p in (out / "views").iterdir()) == ["view_00.exr", "view_00.json", "view_00.png",
+                                                                 "view_00_pt.exr", "view_00_pt.png"]
     assert not [p for p in tmp_path.iterdir() if p.name.startswith(".")]  # no scratch left beside DIR
 
     # data contract: column names, order and dtypes
     assert pq.read_schema(out / "scene_points.parquet").names == list(SCENE_POINT_COLUMNS)
-    assert pq.read_schema(out / "queries.parquet").names == list(QUERY_COLUMNS)
+    assert pq.read_schema(out / "queries.parquet").names == list(QUERY_FILE_COLUMNS)
     assert pq.read_schema(out / "ground_truth.parquet").names == list(GROUND_TRUTH_COLUMNS)
     points = read_scene_points(out / "scene_points.parquet")
     qid, queries = read_queries(out / "queries.parquet")
@@ -189,7 +192,21 @@ def test_render_generated_scene_writes_a_consistent_folder(tiny_usd, tmp_path):
     assert loaded.scene_points.count == 500
     refs = meta["references"]
     assert meta["queries"]["count"] == refs["queries_in"] == 2000
-    assert meta["queries"]["kept"] == refs["queries_kept"] == len(qid)
+    # the view's pixels follow the sampled queries, ids continuing, each with its pixel
+    table = pq.read_table(out / "queries.parquet")
+    view_id, px, py = (table.column(c).to_numpy() for c in ("view_id", "px", "py"))
+    surface = view_id == NOT_A_VIEW
+    assert meta["queries"]["kept"] == refs["queries_kept"] == int(surface.sum())
+    n_surface = int(surface.sum())
+    assert surface[:n_surface].all() and not surface[n_surface:].any() and (view_id[~surface] == 0).all()
+    assert int(qid[~surface].min()) > int(qid[surface].max()) and len(np.unique(qid)) == len(qid)
+    assert (px[~surface] >= 0).all() and (px[~surface] < 32).all() and (py[~surface] >= 0).all()
+    assert (py[~surface] < 24).all() and (px[surface] == NOT_A_VIEW).all()
+    assert len(set(zip(px[~surface].tolist(), py[~surface].tolist(), strict=True))) == int((~surface).sum())
+    view = meta["views"][0]
+    assert view["view_id"] == "view_00" and view["queries"] == int((~surface).sum()) > 0.3 * 32 * 24
+    assert view["pixels"] == 32 * 24 and view["path_traced"] and view["pt_spp"] == 4
+    assert "path_traced_s" in json.dumps(json.loads((out / "run.json").read_text())["views"])
     assert refs["queries_in"] - refs["queries_kept"] == sum(refs["dropped"].values())
     assert meta["queries"]["drawn"] == 2000 + meta["queries"]["rejected"]
     sp = meta["scene_points"]
@@ -224,7 +241,7 @@ def test_y_up_centimetres_gives_the_same_irradiance(tmp_path, capsys):
         usd = write_box_room(tmp_path / f"room_{frame}.usda", y_up_cm=y_up)
         out = tmp_path / frame
         assert main(["render", str(usd), "--out", str(out), "--queries", str(queries), "--scene-points", "200",
-                     "--min-spp", "256", "--max-spp", "1024", "--seed", seed]) == 0
+                     "--min-spp", "256", "--max-spp", "1024", "--seed", seed, "--views", "0"]) == 0
         assert "warning" not in capsys.readouterr().err
         meta = _meta(out)
         assert meta["references"]["queries_kept"] == len(ROOM_QUERIES), meta["references"]["dropped"]

@@ -275,7 +275,8 @@ def test_write_view_on_generated_scene(tmp_path):
     assert record["resolution"] == {"width": 24, "height": 16}
     assert record["camera"]["position"] == list(cam.position) and record["camera"]["fov_deg"] == cam.fov_deg
     assert record["counts"]["queries"] == len(r.queries)
-    assert record["path_traced"]["spp"] == 4 and record["path_traced"]["seconds"] > 0
+    # wall times are not content (they go to run.json), so the JSON is reproducible byte for byte
+    assert record["path_traced"]["spp"] == 4 and r.pt_seconds > 0 and "seconds" not in json.dumps(record)
     assert record["files"]["exr"] == "views/view_000.exr"
     layers = read_exr(paths["exr"])
     assert {"beauty", "albedo", "normal", "position", "depth", "irradiance", "stderr"} <= set(layers)
