@@ -108,13 +108,16 @@ def build_parser() -> argparse.ArgumentParser:
     inspect.add_argument("--validate", action="store_true", help="also run every pxr.UsdValidation validator")
     inspect.set_defaults(func=cmd_inspect)
 
+    _add_train_parser(sub)
+    _add_export_parser(sub)
+
     render = sub.add_parser(
         "render", help="render query-point ground truth of any USD scene into one scene folder",
         description="Read SCENE (any USD stage; converted to Z up, metres), sample scene points and query "
                     "points (or take the queries from a Parquet file), render their Mitsuba ground truth and "
                     "write one scene folder into DIR: scene.usdc, scene_points.parquet, queries.parquet, "
-                    "ground_truth.parquet, meta.json (and run.json with timings). DIR appears complete or "
-                    "not at all.",
+                    "ground_truth.parquet, views/ (camera rasters and images), meta.json (and run.json with "
+                    "timings). DIR appears complete or not at all.",
     )
     render.add_argument("scene", metavar="SCENE", help="a .usd/.usda/.usdc/.usdz file")
     render.add_argument("--out", required=True, metavar="DIR", help="scene folder to create (must be new or empty)")
@@ -134,12 +137,32 @@ def build_parser() -> argparse.ArgumentParser:
                         help="samples per query at most (default: 4096)")
     render.add_argument("--seed", type=_count(0, "--seed"), default=0, metavar="S",
                         help="seed of the point samples and the renderer (default: 0)")
+    render.add_argument("--views", type=_count(0, "--views"), default=1, metavar="K",
+                        help="cameras whose pixel rasters become query points with references, EXR/PNG images "
+                             "and a path-traced image, under DIR/views/ (default: 1; 0: none)")
+    render.add_argument("--resolution", type=_resolution, default=(256, 256), metavar="WxH",
+                        help="pixels of each view (default: 256x256)")
+    render.add_argument("--pt-spp", type=_count(0, "--pt-spp"), default=64, metavar="N",
+                        help="samples per pixel of each view's path-traced (mi.render) image (default: 64; 0: skip)")
     render.add_argument("--allow-dark", action="store_true",
                         help="accept a scene without emitters (its ground truth is then all zero)")
     render.add_argument("--overwrite", action="store_true",
                         help="replace DIR when it holds an earlier gi-bench render (nothing else is replaced)")
     render.set_defaults(func=cmd_render)
     return parser
+
+
+def _resolution(text: str) -> tuple[int, int]:
+    try:
+        w, _, h = text.strip().lower().partition("x")
+        if not (w.strip().isdigit() and h.strip().isdigit()):
+            raise ValueError
+        width, height = int(w), int(h)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected WxH such as 256x256, got {text!r}") from None
+    if not (1 <= width <= 8192 and 1 <= height <= 8192):
+        raise argparse.ArgumentTypeError(f"width and height must be in [1, 8192], got {text!r}")
+    return width, height
 
 
 def _fraction(text: str) -> float:
@@ -234,8 +257,130 @@ def cmd_render(args: argparse.Namespace) -> int:
         scene=args.scene, out=args.out, num_queries=args.num_queries, queries_file=args.queries,
         scene_points=args.scene_points, target_rel_error=args.target_rel_error, min_spp=args.min_spp,
         max_spp=args.max_spp, seed=args.seed, allow_dark=args.allow_dark, overwrite=args.overwrite,
+        views=args.views, width=args.resolution[0], height=args.resolution[1], pt_spp=args.pt_spp,
     )
     report = render_usd(config)
+    print(report.summary_line())
+    return 0
+
+
+
+def _number(min_value: float, exclusive: bool = False):
+    def parse(text: str) -> float:
+        try:
+            value = float(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
+        if value != value or value in (float("inf"), float("-inf")) or value < min_value or \
+                (exclusive and value == min_value):
+            raise argparse.ArgumentTypeError(f"must be {'>' if exclusive else '>='} {min_value}, got {text}")
+        return value
+
+    return parse
+
+
+def _key_value(text: str) -> tuple[str, object]:
+    import json
+
+    key, sep, raw = text.partition("=")
+    if not sep or not key:
+        raise argparse.ArgumentTypeError(f"expected KEY=VALUE, got {text!r}")
+    try:
+        return key, json.loads(raw)
+    except ValueError:
+        return key, raw
+
+
+def _add_train_parser(sub) -> None:
+    p = sub.add_parser(
+        "train", help="train a baseline model on a dataset and write a self-describing checkpoint",
+        description="Train MODEL on the train split of DIR (loss on log(1+x), AdamW, warm-up + cosine), score the "
+                    "val split, and write CKPT (atomically, every --checkpoint-every steps) with a log.csv beside "
+                    "it. Under torchrun every process trains on its share of the scenes (DDP).",
+    )
+    p.add_argument("--data", required=True, metavar="DIR", help="a dataset written by gi-bench generate")
+    p.add_argument("--model", required=True, metavar="NAME", help="lte, renderformer or constant")
+    p.add_argument("--preset", default=None, metavar="P", help="model preset (default: the model's default)")
+    p.add_argument("--config", dest="model_overrides", action="append", type=_key_value, default=[],
+                   metavar="KEY=VALUE", help="override one field of the model config (value as JSON); repeatable")
+    p.add_argument("--out", required=True, metavar="CKPT", help="checkpoint file to write, e.g. runs/lte/model.pt")
+    p.add_argument("--steps", type=_count(1, "--steps"), default=1000, metavar="N", help="optimizer steps (1000)")
+    p.add_argument("--device", default="auto", choices=["auto", "cpu", "cuda"], help="where to train (auto)")
+    p.add_argument("--resume", action="store_true", help="continue the run saved in CKPT (bit-exact on CPU)")
+    p.add_argument("--overwrite", action="store_true", help="replace an existing CKPT and its log")
+    p.add_argument("--seed", type=_count(0, "--seed"), default=0, metavar="S", help="seed (0)")
+    p.add_argument("--val-every", type=_count(0, "--val-every"), default=500, metavar="K",
+                   help="score the val split every K steps and at the end; 0: never (500)")
+    p.add_argument("--val-queries", type=_count(1, "--val-queries"), default=65536, metavar="N",
+                   help="queries per val scene at most (a fixed subset; 65536)")
+    p.add_argument("--scenes-per-step", type=_count(1, "--scenes-per-step"), default=3, metavar="S",
+                   help="scenes per step over all processes (3)")
+    p.add_argument("--queries-per-scene", type=_count(1, "--queries-per-scene"), default=8192, metavar="Q",
+                   help="query points per scene per step (8192)")
+    p.add_argument("--lr", type=_number(0.0, exclusive=True), default=2e-4, help="peak learning rate (2e-4)")
+    p.add_argument("--min-lr", type=_number(0.0), default=1e-6, help="final learning rate (1e-6)")
+    p.add_argument("--warmup-steps", type=_count(0, "--warmup-steps"), default=None, metavar="N",
+                   help="linear warm-up steps (default: 5%% of --steps)")
+    p.add_argument("--weight-decay", type=_number(0.0), default=0.01, help="AdamW weight decay (0.01)")
+    p.add_argument("--grad-clip", type=_number(0.0), default=1.0, help="max gradient norm; 0: off (1.0)")
+    p.add_argument("--checkpoint-every", type=_count(1, "--checkpoint-every"), default=1000, metavar="K",
+                   help="write CKPT every K steps (1000)")
+    p.add_argument("--log-every", type=_count(1, "--log-every"), default=10, metavar="K",
+                   help="log.csv row every K steps (10)")
+    p.add_argument("--log-csv", default=None, metavar="FILE", help="log path (default: log.csv beside CKPT)")
+    p.add_argument("--stop-after", type=_count(1, "--stop-after"), default=None, metavar="N",
+                   help="stop once N steps are done, leaving a resumable CKPT (for time-limited jobs)")
+    p.add_argument("--num-workers", type=_count(0, "--num-workers"), default=0, metavar="W",
+                   help="data loader worker processes (0)")
+    p.add_argument("--no-amp", action="store_true", help="train in fp32 on CUDA too (default: bf16 autocast)")
+    p.add_argument("--include-views", action="store_true",
+                   help="also draw training queries from the view raster rows (default: surface queries only)")
+    p.set_defaults(func=cmd_train)
+
+
+def _add_export_parser(sub) -> None:
+    p = sub.add_parser(
+        "export", help="export a checkpoint as a standalone torch.export (or TorchScript) program",
+        description="Write the model of CKPT as a program with the signature (scene_points [N,12], query_points "
+                    "[M,9]) -> [M,3], N and M dynamic: torch.export when it works, else TorchScript tracing "
+                    "(recorded in the file). The file is verified against the checkpoint before it appears.",
+    )
+    p.add_argument("checkpoint", metavar="CKPT", help="a checkpoint written by gi-bench train")
+    p.add_argument("--out", required=True, metavar="FILE", help="program file to write, e.g. model.pt2")
+    p.add_argument("--method", default="auto", choices=["auto", "torch.export", "torchscript"],
+                   help="exporter (auto: torch.export, falling back to TorchScript)")
+    p.add_argument("--overwrite", action="store_true", help="replace FILE if it exists")
+    p.set_defaults(func=cmd_export)
+
+
+def cmd_train(args: argparse.Namespace) -> int:
+    import shlex
+
+    from gi_bench.baselines.train import TrainConfig, detect_distributed, train
+
+    argv = getattr(args, "argv", None) or sys.argv[1:]
+    config = TrainConfig(
+        data=args.data, model=args.model, out=args.out, preset=args.preset,
+        model_overrides=dict(args.model_overrides), steps=args.steps, lr=args.lr, min_lr=args.min_lr,
+        warmup_steps=args.warmup_steps, weight_decay=args.weight_decay, grad_clip=args.grad_clip,
+        scenes_per_step=args.scenes_per_step, queries_per_scene=args.queries_per_scene,
+        val_every=args.val_every, val_queries_per_scene=args.val_queries, checkpoint_every=args.checkpoint_every,
+        log_every=args.log_every, seed=args.seed, device=args.device, amp=not args.no_amp, resume=args.resume,
+        overwrite=args.overwrite, stop_after=args.stop_after, num_workers=args.num_workers, log_csv=args.log_csv,
+        include_views=args.include_views,
+        command=shlex.join([PROG, *argv]),
+    )
+    dist_info = detect_distributed()
+    result = train(config, dist_info)
+    if dist_info.is_main:
+        print(result.summary_line())
+    return 0
+
+
+def cmd_export(args: argparse.Namespace) -> int:
+    from gi_bench.baselines.export import export_model
+
+    report = export_model(args.checkpoint, args.out, method=args.method, overwrite=args.overwrite)
     print(report.summary_line())
     return 0
 
@@ -243,8 +388,9 @@ def cmd_render(args: argparse.Namespace) -> int:
 def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
+    args.argv = list(sys.argv[1:] if argv is None else argv)  # recorded by `train`
     if args.command is None:
-        parser.error("no command given (choose generate, demo, render, publish or inspect)")
+        parser.error("no command given (choose generate, demo, render, publish, inspect, train or export)")
     try:
         return args.func(args)
     except GiBenchError as exc:

@@ -1,0 +1,114 @@
+"""`gi_bench.baselines.export`: standalone programs with the standard signature, verified, written atomically.
+
+What exports (torch 2.13): constant -> torch.export, identical predictions; renderformer -> TorchScript
+(torch.export specialises M in the decode chunk loop), equal within float32 tolerance at N and M other than
+the traced ones, including M above the checkpoint's query_chunk; lte -> refused with the reason."""
+
+from __future__ import annotations
+
+import pytest
+import torch
+
+from gi_bench.baselines.checkpoint import load_checkpoint, save_checkpoint
+from gi_bench.baselines.constant import ConstantConfig, ConstantIrradiance
+from gi_bench.baselines.export import example_inputs, export_model, load_model_file, model_file_kind
+from gi_bench.baselines.registry import build_model, make_config
+from gi_bench.errors import UsageError
+
+RF_SMALL = dict(width=32, encoder_layers=1, decoder_layers=1, heads=2, ffn_hidden=64, query_chunk=64)
+LTE_SMALL = dict(grouping_k=[8, 8], grouping_channels=[16, 16], enc_channels=[16, 16, 16], enc_heads=[1, 1, 1],
+                 dec_channels=[16, 16], dec_heads=[1, 1], patch_size=32, decoder_k=8, decoder_channels=16)
+
+
+def _constant_checkpoint(path):
+    model = ConstantIrradiance(ConstantConfig(init_irradiance=0.3))
+    with torch.no_grad():
+        model.raw.add_(torch.tensor([0.5, -0.1, 0.2]))
+    return save_checkpoint(path, model, training={"steps": 7})
+
+
+def _checkpoint(path, name, preset, overrides):
+    torch.manual_seed(0)
+    model = build_model(name, config=make_config(name, preset, overrides))
+    return save_checkpoint(path, model, name, training={"steps": 1})
+
+
+def test_constant_exports_with_torch_export_and_predicts_identically(tmp_path):
+    ckpt = _constant_checkpoint(tmp_path / "model.pt")
+    out = tmp_path / "model.pt2"
+    report = export_model(ckpt, out, example_sizes=(64, 16))
+    assert report.method == "torch.export" and report.fallback_reason is None and report.max_abs_diff == 0
+    assert model_file_kind(out) == "torch.export"
+    loaded = load_model_file(out)
+    assert loaded.kind == "torch.export" and loaded.metadata["model_name"] == "constant"
+    assert loaded.metadata["training"] == {"steps": 7}
+    model, _ = load_checkpoint(ckpt)
+    for n, m in [(5, 3), (300, 1000), (1, 0)]:
+        scene, queries = example_inputs(n, m, seed=n)
+        got = loaded(scene, queries)
+        assert got.shape == (m, 3) and got.dtype == torch.float32
+        assert torch.equal(got, model(scene, queries))
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["model.pt", "model.pt2"]  # no temporaries
+    with pytest.raises(Exception, match="scene_points"):
+        loaded(torch.zeros(4, 11), torch.zeros(2, 9))  # inputs are checked before the program runs
+
+
+def test_torchscript_option_and_overwrite_rules(tmp_path):
+    ckpt = _constant_checkpoint(tmp_path / "model.pt")
+    out = tmp_path / "model.ts"
+    export_model(ckpt, out, method="torchscript", example_sizes=(64, 16))
+    assert model_file_kind(out) == "torchscript"
+    before = out.read_bytes()
+    with pytest.raises(UsageError, match="already exists; pass --overwrite"):
+        export_model(ckpt, out, example_sizes=(64, 16))
+    assert out.read_bytes() == before
+    report = export_model(ckpt, out, method="torch.export", example_sizes=(64, 16), overwrite=True)
+    assert report.method == "torch.export" and model_file_kind(out) == "torch.export"
+    with pytest.raises(UsageError, match="unknown export method"):
+        export_model(ckpt, tmp_path / "x.pt2", method="onnx")
+
+
+def test_renderformer_exports_dynamic_in_n_and_m(tmp_path):
+    ckpt = _checkpoint(tmp_path / "rf.pt", "renderformer", "tiny", RF_SMALL)
+    out = tmp_path / "rf.pt2"
+    report = export_model(ckpt, out, example_sizes=(96, 24))
+    assert report.method in ("torch.export", "torchscript")
+    if report.method == "torchscript":
+        assert "torch.export" in report.fallback_reason  # why the fallback was needed is recorded
+    assert any(m > RF_SMALL["query_chunk"] for _, m in report.checked_sizes)
+    loaded = load_model_file(out)
+    assert loaded.metadata["method"] == report.method
+    model, _ = load_checkpoint(ckpt)
+    for n, m in [(50, 7), (130, 3 * RF_SMALL["query_chunk"] + 1)]:  # neither the traced size nor one chunk
+        scene, queries = example_inputs(n, m, seed=m)
+        with torch.no_grad():
+            want = model(scene, queries)
+        torch.testing.assert_close(loaded(scene, queries), want, rtol=1e-4, atol=1e-5)
+
+
+@pytest.mark.slow
+def test_lte_export_is_refused_with_the_reason(tmp_path):
+    ckpt = _checkpoint(tmp_path / "lte.pt", "lte", "tiny", LTE_SMALL)
+    out = tmp_path / "lte.pt2"
+    with pytest.raises(UsageError, match="cannot export model 'lte': torch.export.*torchscript") as err:
+        export_model(ckpt, out, example_sizes=(256, 32))
+    assert "checkpoint itself" in str(err.value) and "\n" not in str(err.value)
+    assert not out.exists() and sorted(p.name for p in tmp_path.iterdir()) == ["lte.pt"]
+    # the checkpoint is the model file instead
+    loaded = load_model_file(ckpt)
+    scene, queries = example_inputs(256, 9)
+    assert loaded(scene, queries).shape == (9, 3)
+
+
+def test_corrupt_or_foreign_checkpoints_are_refused(tmp_path):
+    bad = tmp_path / "bad.pt"
+    bad.write_bytes(b"not a checkpoint at all")
+    with pytest.raises(UsageError, match="not a readable gi-bench checkpoint"):
+        export_model(bad, tmp_path / "m.pt2")
+    ckpt = _constant_checkpoint(tmp_path / "model.pt")
+    export_model(ckpt, tmp_path / "m.pt2", example_sizes=(8, 4))
+    with pytest.raises(UsageError, match="torch.export program, not a gi-bench checkpoint"):
+        export_model(tmp_path / "m.pt2", tmp_path / "again.pt2")
+    with pytest.raises(UsageError, match="does not exist"):
+        export_model(tmp_path / "nope.pt", tmp_path / "n.pt2")
+    assert not (tmp_path / "again.pt2").exists() and not (tmp_path / "n.pt2").exists()
