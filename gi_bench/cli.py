@@ -110,6 +110,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     _add_train_parser(sub)
     _add_export_parser(sub)
+    _add_validate_parser(sub)
 
     render = sub.add_parser(
         "render", help="render query-point ground truth of any USD scene into one scene folder",
@@ -353,6 +354,24 @@ def _add_export_parser(sub) -> None:
     p.set_defaults(func=cmd_export)
 
 
+def _add_validate_parser(sub) -> None:
+    p = sub.add_parser(
+        "validate", help="check a submission folder against the standard format (every problem, exit 2 on any)",
+        description="Check SUBMISSION_DIR (submission.json + predictions Parquet) against leaderboard_schema/ and, "
+                    "with --data, against the dataset's queries: schema, dataset version, missing/extra/duplicate "
+                    "rows, NaN/Inf/negative values, dtypes, hashes. Every problem is reported; exit code 2 on any.",
+    )
+    p.add_argument("submission_dir", metavar="SUBMISSION_DIR")
+    p.add_argument("--data", metavar="DIR", default=None, help="the dataset folder the predictions are for")
+    p.set_defaults(func=cmd_validate)
+
+
+def cmd_validate(args: argparse.Namespace) -> int:
+    from gi_bench.benchmark.submission import validate_main
+
+    return validate_main([args.submission_dir, *(["--data", args.data] if args.data else [])])
+
+
 def cmd_train(args: argparse.Namespace) -> int:
     import shlex
 
@@ -390,7 +409,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = parser.parse_args(argv)
     args.argv = list(sys.argv[1:] if argv is None else argv)  # recorded by `train`
     if args.command is None:
-        parser.error("no command given (choose generate, demo, render, publish, inspect, train or export)")
+        parser.error("no command given (choose generate, demo, render, publish, inspect, train, export or validate)")
     try:
         return args.func(args)
     except GiBenchError as exc:
