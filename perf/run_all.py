@@ -65,10 +65,11 @@ def issue3(quick: bool) -> None:
          f"e95 {adaptive['e95_adaptive']:.3f} adaptive vs {adaptive['e95_fixed']:.3f} at {adaptive['fixed_spp']} "
          f"fixed spp; `{adaptive['preset']}` scene {adaptive['index']}, {adaptive['points']} points, "
          f"target {adaptive['target']})", adaptive["ratio"] >= 2.0),
-        ("`paper` scene references (2,097,152 queries, 2 % target, 32–4096 spp), no views", "measure",
+        ("`paper` scene references (2,097,152 queries + 4 views at 512², 2 % target, 32–4096 spp)", "measure",
          f"{sc['seconds']:.0f} s for a random {cost['subset']:,}-query subset ({sc['samples']:,} samples, "
          f"{sc['paths_per_s'] / 1e6:.2f} M paths/s, median spp {sc['spp_median']:.0f}, p95 rel. error "
-         f"{100 * sc['rel_error_p95']:.1f} %) → projected {cost['projected_s_per_scene'] / 3600:.1f} h per scene, "
+         f"{100 * sc['rel_error_p95']:.1f} %; views {sc.get('views_projected_s', 0) / 3600:.1f} h of it) "
+         f"→ projected {cost['projected_s_per_scene'] / 3600:.1f} h per scene, "
          f"{cost['projected_machine_hours_14k']:,.0f} machine-hours = {cost['projected_core_hours_14k']:,.0f} "
          f"core-hours for 14,000 scenes", True),
         ("`--executor dask`: 2 single-threaded workers (Dr.Jit too) vs 1 (`tiny`, references on)", "≥ 1.7×",

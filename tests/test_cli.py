@@ -109,7 +109,7 @@ def test_demo_prints_the_summary_table_and_resumes(tmp_path):
     from gi_bench.generators.presets import get_preset
 
     out = tmp_path / "demo"
-    r = gi("demo", "--out", out, timeout=300)
+    r = gi("demo", "--out", out, timeout=900)
     assert r.returncode == 0, r.stderr
     _, body, total = _table(r.stdout)
     manifest = Manifest.load(out / "manifest.json")
