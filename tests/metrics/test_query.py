@@ -169,7 +169,9 @@ def test_properties(pred, gt):
     psnr = psnr_log1p(pred, gt)
     if np.array_equal(pred, gt):
         assert psnr == math.inf
-    elif gt.max() > 0 and rmse > 0:
+    elif math.log1p(gt.max()) > 1e-100 and rmse > 1e-100:
+        # the plain ratio form, only where the ratio neither under- nor overflows (hypothesis finds
+        # subnormal peaks and errors, where this reference formula loses digits but the metric does not)
         assert psnr == pytest.approx(20 * math.log10(math.log1p(gt.max()) / rmse), rel=1e-9, abs=1e-9)
 
 
