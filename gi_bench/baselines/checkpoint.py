@@ -49,21 +49,10 @@ class CheckpointInfo:
 def _atomic_torch_save(obj, path: Path) -> None:
     import torch
 
-    from gi_bench.dataset.atomic import fsync_dir, new_token
-    from gi_bench.dataset.layout import TEMP_PREFIX
+    from gi_bench.dataset.atomic import atomic_write_with
 
     path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f"{TEMP_PREFIX}{path.name}-{new_token()}")
-    try:
-        with open(tmp, "wb") as f:
-            torch.save(obj, f)
-            f.flush()
-            os.fsync(f.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        tmp.unlink(missing_ok=True)
-        raise
-    fsync_dir(path.parent)
+    atomic_write_with(path, lambda f: torch.save(obj, f))
 
 
 def checkpoint_payload(model, model_name: str, training: dict | None = None, resume: dict | None = None) -> dict:

@@ -56,11 +56,17 @@ def fsync_file(path: str | os.PathLike) -> None:
 
 def atomic_write_bytes(path: str | os.PathLike, data: bytes) -> None:
     """Write `data` to `path` via a temporary sibling and a rename."""
+    atomic_write_with(path, lambda f: f.write(data))
+
+
+def atomic_write_with(path: str | os.PathLike, write) -> None:
+    """Call `write(f)` on a binary file object of a temporary sibling of `path`, fsync it, rename it
+    over `path` and fsync the folder; on any failure the temporary file is removed."""
     path = Path(path)
     tmp = path.with_name(f"{TEMP_PREFIX}{path.name}-{new_token()}")
     try:
         with open(tmp, "wb") as f:
-            f.write(data)
+            write(f)
             f.flush()
             os.fsync(f.fileno())
         os.replace(tmp, path)
