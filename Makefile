@@ -4,9 +4,26 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: install demo test lint perf clean
+BROWSER_STAMP := $(VENV)/.browser
+
+.PHONY: install browser demo test lint perf clean
 
 install: $(STAMP)
+
+# The leaderboard page is tested in real headless Chromium (Debian's `chromium`). Installed once with apt
+# when missing and this is root; elsewhere install it yourself (or set GI_BENCH_SKIP_BROWSER=1 to skip
+# those tests).
+browser: $(BROWSER_STAMP)
+
+$(BROWSER_STAMP): | $(STAMP)
+	@if command -v chromium >/dev/null 2>&1 || command -v chromium-browser >/dev/null 2>&1 || \
+	   command -v google-chrome >/dev/null 2>&1; then :; \
+	elif [ "$$(id -u)" = 0 ] && command -v apt-get >/dev/null 2>&1; then \
+	  echo "installing chromium (apt) for the leaderboard page test"; \
+	  (apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq chromium >/dev/null) || \
+	  echo "warning: could not install chromium; the browser test will fail (GI_BENCH_SKIP_BROWSER=1 skips it)"; \
+	else echo "warning: no chromium found; install it (apt-get install chromium) or set GI_BENCH_SKIP_BROWSER=1"; fi
+	touch $(BROWSER_STAMP)
 
 # Reinstall only when the project's metadata changes. torch is pinned to the CPU build on
 # this disk and installed first, so nothing later can pull a multi-GB CUDA build.
@@ -20,7 +37,7 @@ $(STAMP): pyproject.toml
 demo: install
 	$(BIN)/gi-bench demo --out demo-data
 
-test: install
+test: install browser
 	$(BIN)/python -m pytest -q
 
 lint: install

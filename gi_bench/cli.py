@@ -82,11 +82,21 @@ def build_parser() -> argparse.ArgumentParser:
     gen.set_defaults(func=cmd_generate)
 
     demo = sub.add_parser(
-        "demo", help="generate the tiny preset and print a summary table",
-        description="Generate the 'tiny' preset into DIR (resuming when it is already there) and print "
-                    "a table of its scenes.",
+        "demo", help="the whole journey on the tiny preset: generate, evaluate, score, trade-off, scaling, leaderboard",
+        description="Generate the 'tiny' preset with references into DIR/dataset, evaluate the two shipped "
+                    "checkpoints and the constant anchor on its test split (DIR/submissions), score them, run the "
+                    "path-tracing trade-off (DIR/tradeoff) and a small memory-scaling sweep (DIR/scaling), build "
+                    "the leaderboard page (DIR/site/index.html) and print where it is. Each step resumes.",
     )
-    _add_generate_args(demo, with_preset=False)
+    demo.add_argument("--out", required=True, metavar="DIR", help="folder for everything the demo writes")
+    demo.add_argument("--workers", type=_count(1, "--workers"), default=1, metavar="W",
+                      help="worker processes for generating the dataset (default: 1)")
+    from gi_bench.dataset.executors import EXECUTORS  # stdlib only at import time
+
+    demo.add_argument("--executor", default="local", choices=list(EXECUTORS), help="dataset task backend (local)")
+    demo.add_argument("--dask-address", default=None, metavar="tcp://HOST:PORT",
+                      help="with --executor dask: a running Dask scheduler")
+    demo.add_argument("--overwrite", action="store_true", help="redo every step instead of resuming")
     demo.set_defaults(func=cmd_demo)
 
     publish = sub.add_parser(
@@ -110,7 +120,10 @@ def build_parser() -> argparse.ArgumentParser:
 
     _add_train_parser(sub)
     _add_export_parser(sub)
+    _add_evaluate_parser(sub)
     _add_validate_parser(sub)
+    _add_score_parser(sub)
+    _add_study_parsers(sub)
 
     render = sub.add_parser(
         "render", help="render query-point ground truth of any USD scene into one scene folder",
@@ -202,10 +215,11 @@ def cmd_generate(args: argparse.Namespace) -> int:
 
 
 def cmd_demo(args: argparse.Namespace) -> int:
-    from gi_bench.dataset.generate import generate_dataset
+    from gi_bench.benchmark.journey import run_demo
 
-    report = generate_dataset(_generate_config(args, preset="tiny", num_scenes=None, seed=0))
-    print(report.table())
+    report = run_demo(args.out, workers=args.workers, overwrite=args.overwrite, executor=args.executor,
+                      dask_address=args.dask_address)
+    print(report.text())
     return 0
 
 
@@ -366,6 +380,80 @@ def _add_validate_parser(sub) -> None:
     p.set_defaults(func=cmd_validate)
 
 
+def _add_evaluate_parser(sub) -> None:
+    p = sub.add_parser(
+        "evaluate", help="run a model on a split: time it, measure its memory, write and score a submission",
+        description="Run MODEL (a gi-bench checkpoint, a torch.export .pt2 or TorchScript file with the standard "
+                    "signature, or the built-in anchors 'constant' and 'oracle') on every scene of the split of DIR. "
+                    "Per scene: encoder and decoder wall time (queries decoded in chunks, each view on its own), peak "
+                    "memory, device. Writes SUBMISSION_DIR/predictions.parquet + submission.json in the standard "
+                    "format and, when the split has ground truth, results.json with a table. Resumable per scene.",
+    )
+    p.add_argument("model", metavar="MODEL", help="model file, or 'constant' / 'oracle'")
+    p.add_argument("--data", required=True, metavar="DIR", help="a dataset written by gi-bench generate")
+    p.add_argument("--split", default="val", choices=["train", "val", "test"], help="split to run (default: val)")
+    p.add_argument("--out", required=True, metavar="SUBMISSION_DIR", help="folder for the submission (new or empty)")
+    p.add_argument("--device", default="cpu", metavar="cpu|cuda", help="where to run the model (default: cpu)")
+    p.add_argument("--name", default=None, help="method name on the leaderboard (default: the model's)")
+    p.add_argument("--version", dest="model_version", default=None, help="model version (default: file sha256 prefix)")
+    p.add_argument("--batch-queries", type=_count(1, "--batch-queries"), default=65536, metavar="K",
+                   help="queries decoded per call (default: 65536)")
+    p.add_argument("--constant-value", type=_number(0.0), default=1.0, metavar="E",
+                   help="irradiance of the built-in constant model, W/m^2 (default: 1)")
+    p.add_argument("--no-score", action="store_true", help="write the submission only, even when there is ground truth")
+    p.add_argument("--no-images", action="store_true", help="score without writing the per-view PNGs")
+    p.add_argument("--overwrite", action="store_true", help="replace an earlier evaluation in SUBMISSION_DIR")
+    p.set_defaults(func=cmd_evaluate)
+
+
+def cmd_evaluate(args: argparse.Namespace) -> int:
+    from gi_bench.benchmark.evaluate import EvaluateConfig, run_evaluate
+
+    report = run_evaluate(EvaluateConfig(
+        model=args.model, data=args.data, out=args.out, split=args.split, device=args.device, name=args.name,
+        version=args.model_version, batch_queries=args.batch_queries, constant_value=args.constant_value,
+        overwrite=args.overwrite, score=not args.no_score, images=not args.no_images))
+    if report.table:
+        print(report.table)
+    print(report.summary_line())
+    return 0
+
+
+def _add_score_parser(sub) -> None:
+    p = sub.add_parser(
+        "score", help="score a valid submission against a dataset's ground truth (writes results.json)",
+        description="Validate SUBMISSION_DIR against DIR, then score it: query metrics on the surface queries and "
+                    "image metrics on the views, each with the noise floor of the references; per scene and the "
+                    "mean over scenes. Writes OUT (results.json) and, unless --no-images, per-view PNGs beside it.",
+    )
+    p.add_argument("submission_dir", metavar="SUBMISSION_DIR")
+    p.add_argument("--data", required=True, metavar="DIR", help="the dataset, with its ground truth")
+    p.add_argument("--out", required=True, metavar="RESULTS.json", help="results file to write")
+    p.add_argument("--no-images", action="store_true", help="do not write the per-view PNGs")
+    p.add_argument("--overwrite", action="store_true", help="replace OUT if it exists")
+    p.set_defaults(func=cmd_score)
+
+
+def cmd_score(args: argparse.Namespace) -> int:
+    from gi_bench.benchmark.score import ScoreConfig, score_submission
+
+    report = score_submission(ScoreConfig(submission=args.submission_dir, data=args.data, out=args.out,
+                                          images=not args.no_images, overwrite=args.overwrite))
+    print(report.table())
+    print(report.summary_line())
+    return 0
+
+
+def _add_study_parsers(sub) -> None:
+    """The leaderboard, run-time-vs-error and memory-scaling commands (their modules import only the stdlib at the
+    top, so adding their parsers keeps start-up fast)."""
+    from gi_bench.benchmark import leaderboard, scaling, tradeoff
+
+    leaderboard.add_parser(sub)
+    tradeoff.add_parser(sub)
+    scaling.add_parser(sub)
+
+
 def cmd_validate(args: argparse.Namespace) -> int:
     from gi_bench.benchmark.submission import validate_main
 
@@ -409,7 +497,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = parser.parse_args(argv)
     args.argv = list(sys.argv[1:] if argv is None else argv)  # recorded by `train`
     if args.command is None:
-        parser.error("no command given (choose generate, demo, render, publish, inspect, train, export or validate)")
+        parser.error("no command given (choose generate, demo, render, publish, inspect, train, export, evaluate, "
+                     "validate, score, leaderboard, tradeoff or scaling)")
     try:
         return args.func(args)
     except GiBenchError as exc:

@@ -18,7 +18,8 @@ sys.path.insert(0, str(HERE))
 from _common import machine  # noqa: E402
 
 BLOCKS = {"issue2": ("<!-- generated:issue2:begin -->", "<!-- generated:issue2:end -->"),
-          "issue3": ("<!-- generated:issue3:begin -->", "<!-- generated:issue3:end -->")}
+          "issue3": ("<!-- generated:issue3:begin -->", "<!-- generated:issue3:end -->"),
+          "issue5": ("<!-- generated:issue5:begin -->", "<!-- generated:issue5:end -->")}
 
 
 def bench(script: str, *args: str) -> dict:
@@ -79,11 +80,29 @@ def issue3(quick: bool) -> None:
     write_block("issue3", rows, f"`python perf/run_all.py{' --quick' if quick else ''}`")
 
 
+def issue5(quick: bool) -> None:
+    ev = bench("bench_evaluate.py", "--repeat", "3" if quick else "7")
+    val = bench("bench_validate.py")
+    rows = [
+        ("`gi-bench evaluate` overhead over the model's own inference (shipped lte-tiny, `tiny` test split)", "≤ 10 %",
+         f"{100 * ev['overhead']:.1f} % ({ev['evaluate_s']:.3f} s vs {ev['inference_s']:.3f} s load + inference, "
+         f"{ev['queries']:,} queries, median of {ev['repeat']})", ev["overhead"] <= 0.10),
+        ("`gi-bench validate` on a 10-million-row submission", "≤ 30 s",
+         f"{val['validate_s']:.1f} s with `--data` ({val['validate_no_data_s']:.1f} s without)",
+         val["validate_s"] <= 30.0),
+    ]
+    write_block("issue5", rows, f"`python perf/run_all.py --only issue5{' --quick' if quick else ''}`")
+
+
 def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--quick", action="store_true", help="fewer repeats")
     ap.add_argument("--only", choices=list(BLOCKS), help="run one issue's benchmarks")
     args = ap.parse_args()
+    if args.only in (None, "issue5"):
+        issue5(args.quick)
+    if args.only == "issue5":
+        return
     if args.only != "issue2":
         issue3(args.quick)
     if args.only == "issue3":

@@ -94,7 +94,9 @@ COLUMNS = ["scene", "split", "rooms", "triangles", "lights", "scene points", "qu
 
 
 def _table(stdout: str) -> tuple[list[str], list[list[str]], list[str]]:
-    lines = [ln for ln in stdout.splitlines() if ln.strip()]
+    """The dataset table of the demo's output (the lines between its first two section headers)."""
+    section = stdout.split("== dataset", 1)[1].split("\n== ", 1)[0]
+    lines = [ln for ln in section.splitlines()[1:] if ln.strip()]
     header = lines[0]
     assert re.split(r"\s{2,}", header.strip()) == COLUMNS
     rows = [re.split(r"\s{2,}", ln.strip()) for ln in lines if not ln.startswith(("-", "scene "))]
@@ -104,21 +106,27 @@ def _table(stdout: str) -> tuple[list[str], list[list[str]], list[str]]:
     return header, body, total[0]
 
 
-def test_demo_prints_the_summary_table_and_resumes(tmp_path):
+@pytest.mark.slow
+def test_demo_runs_the_whole_journey_and_resumes(tmp_path):
+    import json
+
+    from gi_bench.benchmark.leaderboard import read_embedded_data
+    from gi_bench.benchmark.submission import validate_results_document, validate_submission
     from gi_bench.dataset.manifest import Manifest, RunLog, SceneMeta
     from gi_bench.generators.presets import get_preset
 
     out = tmp_path / "demo"
-    r = gi("demo", "--out", out, timeout=900)
+    r = gi("demo", "--out", out, timeout=1200)
     assert r.returncode == 0, r.stderr
+    data = out / "dataset"
     _, body, total = _table(r.stdout)
-    manifest = Manifest.load(out / "manifest.json")
+    manifest = Manifest.load(data / "manifest.json")
     assert manifest.preset == "tiny" and manifest.seed == 0
     assert manifest.num_scenes == get_preset("tiny").num_scenes
     assert [row[0] for row in body] == manifest.scene_ids()
-    times = RunLog.load(out / "run.json").scene_times()
+    times = RunLog.load(data / "run.json").scene_times()
     for row in body:
-        meta = SceneMeta.load(out / "scenes" / row[0] / "meta.json")
+        meta = SceneMeta.load(data / "scenes" / row[0] / "meta.json")
         ref = meta.references
         assert row[1:7] == [meta.split, str(meta.rooms), str(meta.triangles), str(meta.num_lights),
                             str(meta.scene_points.count), str(ref["queries_kept"])]
@@ -129,11 +137,27 @@ def test_demo_prints_the_summary_table_and_resumes(tmp_path):
                               str(get_preset("tiny").view_pt_spp)]
         assert len(meta.views) == get_preset("tiny").views and float(row[13]) > 0
         assert float(row[14]) == pytest.approx(times[row[0]], abs=0.006)
-    # the total row sums the columns (total has no split cell)
     assert int(total[2]) == sum(int(row[3]) for row in body)
     assert int(total[5]) == sum(int(row[6]) for row in body)
 
-    again = gi("demo", "--out", out)
+    # every method evaluated, valid, scored, and on the page
+    methods = ["lte-tiny", "renderformer-tiny", "constant"]
+    for name in methods:
+        sub = out / "submissions" / name
+        assert validate_submission(sub, data) == [], name
+        results = json.loads((sub / "results.json").read_text())
+        assert validate_results_document(results) == [] and results["model"]["name"] == name
+        assert results["dataset"]["split"] == "test" and name in r.stdout
+    trade = json.loads((out / "tradeoff" / "tradeoff.json").read_text())
+    assert set(trade["models"]) == set(methods)
+    assert (out / "scaling" / "scaling.csv").is_file() and (out / "scaling" / "scaling.png").is_file()
+    index = out / "site" / "index.html"
+    assert f"leaderboard page: {index}" in r.stdout
+    page = read_embedded_data(index.read_text())
+    assert json.dumps(page).count("renderformer-tiny") >= 1
+
+    again = gi("demo", "--out", out, timeout=600)
     assert again.returncode == 0, again.stderr
-    assert again.stdout == r.stdout  # resumed: nothing regenerated, times from the run records
-    assert all(s.status == "skipped" for s in RunLog.load(out / "run.json").runs[-1].scenes.values())
+    assert again.stdout == r.stdout  # resumed: nothing redone, the same tables from the files on disk
+    assert all(s.status == "skipped" for s in RunLog.load(data / "run.json").runs[-1].scenes.values())
+    assert "already scored" in again.stderr and "tradeoff: already done" in again.stderr

@@ -27,17 +27,39 @@ The synthetic scene: points uniform on the six faces of a 4 × 3 × 2.5 m box (n
 albedo uniform in [0.05, 0.95], emission 0 except for 2 % of the points (a "light" patch under
 the ceiling, radiance 10); query points likewise on the faces. Seeded: a point is a pure
 function of its spec. The content does not matter for memory; the sizes do.
+
+The study (`gi-bench scaling`, `run_scaling(ScalingConfig(...))`)
+-----------------------------------------------------------------
+One curve per model and attention kernel (RenderFormer: ``math``, which materialises every
+[tokens × tokens] score matrix, and ``efficient``, torch's SDPA; LTE has no switch), every size
+of ``primitives`` in ascending order, ``repeats`` fresh processes per size. It writes, each file
+atomically (temporary sibling + `os.replace`):
+
+- ``scaling.csv``: one row per repeat: model, kernel, mode, device, primitives, queries, repeat,
+  status (ok | oom | error | skipped), peak_bytes, seconds, parameters, message;
+- ``scaling_summary.csv``: per point, median, min and max of peak_bytes and seconds over the
+  ``ok`` repeats;
+- ``scaling.json``: date, machine, torch and gi-bench versions, the config, the limit used;
+- ``scaling.png`` / ``scaling.svg``: peak memory and time against primitives, log-log, an "x"
+  on the top edge where a curve ran out of memory, grey O(N) and O(N²) slopes.
+
+A rerun into the same folder with the same settings (`RESUME_FIELDS`) measures only what the
+folder lacks (``ok`` and ``oom`` rows are kept, errors measured again); ``overwrite`` starts
+afresh. This module's top level imports the standard library only: the CLI imports it at start-up.
 """
 
 from __future__ import annotations
 
 import dataclasses
 import json
+import math
 import os
 import subprocess
 import sys
 import time
 from dataclasses import dataclass, field
+from datetime import UTC, datetime
+from pathlib import Path
 from typing import Any
 
 MODES = ("infer", "train")
@@ -217,6 +239,9 @@ def measure(spec: ScalingSpec, limit_bytes: int | None = None, timeout_s: float 
         raise ValueError("; ".join(problems))
     payload = json.dumps(dataclasses.asdict(spec))
     env = dict(os.environ)
+    if spec.threads:  # the OpenMP/MKL pools too, not only torch's intra-op count: no oversubscription
+        for var in ("OMP_NUM_THREADS", "MKL_NUM_THREADS", "OPENBLAS_NUM_THREADS"):
+            env[var] = str(int(spec.threads))
     cmd = [sys.executable, "-m", "gi_bench.benchmark.scaling", payload]
     proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env)
     child = psutil.Process(proc.pid)
@@ -268,6 +293,665 @@ def sweep(specs: list[ScalingSpec], limit_bytes: int | None = None, skip_after_o
         if on_point is not None:
             on_point(point)
     return points
+
+
+# --- the study: `gi-bench scaling` --------------------------------------------------------------
+
+DEFAULT_MODELS = ("lte", "renderformer")
+DEFAULT_PRIMITIVES = (1000, 4000, 16000, 64000, 256000)  # log-spaced, x4: a decade and a half
+DEFAULT_PRESET = "tiny"
+KERNELS: dict[str, tuple[str, ...]] = {"renderformer": ("math", "efficient")}
+"""Models with an attention-kernel switch (their config field ``attention``) and its values; a curve per value.
+Mirrors `gi_bench.baselines.renderformer.config.ATTENTION_KERNELS`, written out so that this module's top level
+stays stdlib-only (the CLI imports it at start-up); `ScalingConfig.validate` checks the two agree."""
+NO_KERNEL = "-"  # the kernel column of a model without a switch
+DEFAULT_LIMIT_FRACTION = 0.75  # of MemAvailable, when no limit is given
+STATUSES = ("ok", "oom", "error", "skipped")
+REUSED_STATUSES = ("ok", "oom")  # a resumed run keeps these rows; errors are measured again, skips recomputed
+CSV_NAME, SUMMARY_NAME, JSON_NAME = "scaling.csv", "scaling_summary.csv", "scaling.json"
+PNG_NAME, SVG_NAME = "scaling.png", "scaling.svg"
+CSV_COLUMNS = ("model", "kernel", "mode", "device", "primitives", "queries", "repeat", "status", "peak_bytes",
+               "seconds", "parameters", "message")
+SUMMARY_COLUMNS = ("model", "kernel", "mode", "device", "primitives", "queries", "status", "repeats", "ok",
+                   "peak_bytes_median", "peak_bytes_min", "peak_bytes_max", "seconds_median", "seconds_min",
+                   "seconds_max", "parameters", "message")
+RESUME_FIELDS = ("mode", "device", "queries", "preset", "threads", "seed", "limit_bytes", "timeout_s")
+"""Settings every row of one OUT folder shares; a rerun that changes one of them must ``--overwrite``. Models,
+kernels, primitives and repeats may change: a rerun measures only the points it does not have yet."""
+FORMAT_VERSION = 1
+
+
+@dataclass(frozen=True)
+class ScalingConfig:
+    """One `gi-bench scaling` study: every (model, kernel) curve at every size, `repeats` fresh processes each."""
+
+    out: str
+    models: tuple[str, ...] = DEFAULT_MODELS
+    primitives: tuple[int, ...] = DEFAULT_PRIMITIVES
+    queries: int = 8192
+    mode: str = "infer"
+    device: str = "cpu"
+    repeats: int = 3
+    limit_bytes: int | None = None  # per point; None: DEFAULT_LIMIT_FRACTION of MemAvailable at the start
+    kernels: tuple[str, ...] | None = None  # None: every kernel of each model that has a switch
+    threads: int | None = 1  # 1: comparable CPU timings on a shared machine; None: torch's default
+    preset: str | None = None  # None: "tiny" where the model has it, else the model's default
+    seed: int = 0
+    timeout_s: float = 1800.0  # per point; a point over it is an error and the curve's larger sizes are skipped
+    overwrite: bool = False
+
+    def validate(self) -> list[str]:
+        """Every problem of this config, each naming the fix (no imports beyond the light registry)."""
+        from gi_bench.baselines.registry import MODELS, did_you_mean
+
+        problems = []
+        if not self.models:
+            problems.append("no models given; name at least one, e.g. --models lte,renderformer")
+        for m in self.models:
+            if m not in MODELS:
+                problems.append(f"unknown model {m!r}{did_you_mean(m, MODELS)}; choose from {', '.join(MODELS)}")
+        if not self.primitives:
+            problems.append("no primitives given; give sizes such as --primitives 1e3,4e3,1.6e4")
+        for n in self.primitives:
+            if not isinstance(n, int) or n < 1:
+                problems.append(f"primitives must be whole numbers >= 1, got {n!r}")
+        for name, low in (("queries", 1), ("repeats", 1), ("seed", 0)):
+            v = getattr(self, name)
+            if not isinstance(v, int) or v < low:
+                problems.append(f"{name} must be an integer >= {low}, got {v!r}")
+        if self.threads is not None and (not isinstance(self.threads, int) or self.threads < 1):
+            problems.append(f"threads must be an integer >= 1, got {self.threads!r}")
+        if self.mode not in MODES:
+            problems.append(f"mode must be one of {', '.join(MODES)}, got {self.mode!r}")
+        if self.device not in ("cpu", "cuda"):
+            problems.append(f"device must be cpu or cuda, got {self.device!r}")
+        if self.limit_bytes is not None and (not isinstance(self.limit_bytes, int) or self.limit_bytes < 1):
+            problems.append(f"the memory limit must be > 0 bytes, got {self.limit_bytes!r}")
+        if not (isinstance(self.timeout_s, int | float) and self.timeout_s > 0):
+            problems.append(f"timeout_s must be > 0 seconds, got {self.timeout_s!r}")
+        if self.kernels is not None:
+            switchable = [m for m in self.models if m in KERNELS]
+            if not switchable:
+                problems.append(f"kernels apply only to {', '.join(KERNELS)}, which is not among the models; "
+                                "drop --kernels or add the model")
+            known = sorted({k for m in switchable for k in KERNELS[m]})
+            for k in self.kernels:
+                if switchable and k not in known:
+                    problems.append(f"unknown attention kernel {k!r}{did_you_mean(k, known)}; "
+                                    f"choose from {', '.join(known)}")
+        if "renderformer" in self.models:
+            from gi_bench.baselines.renderformer.config import ATTENTION_KERNELS
+
+            if tuple(ATTENTION_KERNELS) != KERNELS["renderformer"]:
+                problems.append(f"scaling.KERNELS {KERNELS['renderformer']} is out of date with RenderFormer's "
+                                f"ATTENTION_KERNELS {ATTENTION_KERNELS} (report this as a bug)")
+        return problems
+
+    def check(self) -> None:
+        """Raise one `UsageError` listing every problem; also that CUDA exists when asked for."""
+        from gi_bench.errors import UsageError
+
+        problems = self.validate()
+        if problems:
+            raise UsageError("; ".join(problems))
+        if self.device == "cuda":
+            import torch
+
+            if not torch.cuda.is_available():
+                raise UsageError("--device cuda was asked for but torch sees no CUDA device here; "
+                                 "use --device cpu or run on a machine with a GPU")
+
+    def curves(self) -> list[tuple[str, str]]:
+        """(model, kernel) per plotted line, in the order given."""
+        out = []
+        for m in self.models:
+            if m in KERNELS:
+                out.extend((m, k) for k in KERNELS[m] if self.kernels is None or k in self.kernels)
+            else:
+                out.append((m, NO_KERNEL))
+        return out
+
+    def to_dict(self) -> dict:
+        d = dataclasses.asdict(self)
+        d["models"], d["primitives"] = list(self.models), list(self.primitives)
+        d["kernels"] = None if self.kernels is None else list(self.kernels)
+        return d
+
+
+@dataclass
+class ScalingReport:
+    """What `run_scaling` did: every row (CSV columns), the summary per point, and where the files are."""
+
+    config: ScalingConfig
+    rows: list[dict]
+    summary: list[dict]
+    paths: dict[str, str]
+    measured: int  # subprocesses launched by this run
+    reused: int  # rows taken from an earlier run in the same folder
+    limit_bytes: int
+
+    def table(self) -> str:
+        """A compact text table of the summary: one line per (model, kernel, primitives)."""
+        head = f"{'model':<14}{'kernel':<11}{'primitives':>11}  {'status':<8}{'peak MiB (min-max)':>24}" \
+               f"{'seconds (min-max)':>26}"
+        lines = [head, "-" * len(head)]
+        for s in self.summary:
+            peak = _spread(s["peak_bytes_median"], s["peak_bytes_min"], s["peak_bytes_max"], 2**-20, "{:.0f}")
+            secs = _spread(s["seconds_median"], s["seconds_min"], s["seconds_max"], 1.0, "{:.2f}")
+            status = s["status"] if s["status"] != "ok" else f"ok {s['ok']}/{s['repeats']}"
+            lines.append(f"{s['model']:<14}{s['kernel']:<11}{s['primitives']:>11}  {status:<8}{peak:>24}{secs:>26}")
+        return "\n".join(lines)
+
+
+def _spread(median, low, high, scale: float, fmt: str) -> str:
+    if median is None:
+        return "-"
+    return f"{fmt.format(median * scale)} ({fmt.format(low * scale)}-{fmt.format(high * scale)})"
+
+
+def parse_primitives(text: str) -> tuple[int, ...]:
+    """``"1e3,4096,1.6e4"`` -> (1000, 4096, 16000): whole numbers >= 1, sorted, duplicates dropped."""
+    from gi_bench.errors import UsageError
+
+    values = []
+    for item in (x.strip() for x in str(text).split(",")):
+        if not item:
+            continue
+        try:
+            value = int(item)
+        except ValueError:
+            try:
+                f = float(item)
+            except ValueError:
+                raise UsageError(f"--primitives: {item!r} is not a number; give a comma-separated list of sizes "
+                                 "such as 1e3,4096,1.6e4") from None
+            if not math.isfinite(f) or f != int(f):
+                raise UsageError(f"--primitives: {item!r} is not a whole number of scene points; "
+                                 "give sizes such as 1e3,4096,1.6e4") from None
+            value = int(f)
+        if value < 1:
+            raise UsageError(f"--primitives: {item!r} is below 1; every size must be at least 1 scene point")
+        values.append(value)
+    if not values:
+        raise UsageError("--primitives is empty; give a comma-separated list of sizes such as 1e3,4096,1.6e4")
+    return tuple(sorted(set(values)))
+
+
+def parse_names(text: str, what: str) -> tuple[str, ...]:
+    """``"lte, renderformer"`` -> ("lte", "renderformer"), order kept, duplicates dropped."""
+    from gi_bench.errors import UsageError
+
+    names = tuple(dict.fromkeys(x.strip() for x in str(text).split(",") if x.strip()))
+    if not names:
+        raise UsageError(f"--{what} is empty; give a comma-separated list")
+    return names
+
+
+def default_limit_bytes(fraction: float = DEFAULT_LIMIT_FRACTION) -> int:
+    """`fraction` of the memory available now (MemAvailable, Linux), else of the physical memory."""
+    try:
+        with open("/proc/meminfo") as f:
+            for line in f:
+                if line.startswith("MemAvailable:"):
+                    return int(int(line.split()[1]) * 1024 * fraction)
+    except OSError:
+        pass
+    return int(os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES") * fraction)
+
+
+def machine_info() -> dict:
+    """What the numbers were measured on: CPU, cores, memory, load, OS, Python."""
+    import platform
+
+    cpu = platform.processor() or platform.machine()
+    try:
+        with open("/proc/cpuinfo") as f:
+            cpu = next((x.split(":", 1)[1].strip() for x in f if x.startswith("model name")), cpu)
+    except OSError:
+        pass
+    info = {"cpu": cpu, "cores": os.cpu_count(), "platform": platform.platform(),
+            "python": platform.python_version(),
+            "memory_bytes": os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES"),
+            "memory_available_bytes": default_limit_bytes(1.0)}
+    try:
+        info["cores_usable"] = len(os.sched_getaffinity(0))
+        info["load_average"] = [round(x, 2) for x in os.getloadavg()]
+    except (AttributeError, OSError):
+        pass
+    return info
+
+
+def _package_version(name: str) -> str | None:
+    from importlib import metadata
+
+    try:
+        return metadata.version(name)
+    except metadata.PackageNotFoundError:
+        return None
+
+
+def _atomic_write(path: Path, write) -> None:
+    """`write(tmp_path)` then one `os.replace` onto `path`: a reader never sees a half-written file."""
+    tmp = path.with_name(f".tmp-{path.name}-{os.getpid()}{path.suffix}")
+    try:
+        write(tmp)
+        os.replace(tmp, path)
+    except BaseException:
+        tmp.unlink(missing_ok=True)
+        raise
+
+
+def _write_csv(path: Path, columns, rows: list[dict]) -> None:
+    import csv
+
+    def write(tmp: Path) -> None:
+        with open(tmp, "w", newline="") as f:
+            w = csv.DictWriter(f, fieldnames=list(columns), lineterminator="\n")
+            w.writeheader()
+            for row in rows:
+                w.writerow({c: "" if row.get(c) is None else row[c] for c in columns})
+
+    _atomic_write(path, write)
+
+
+def _write_json(path: Path, data: dict) -> None:
+    _atomic_write(path, lambda tmp: tmp.write_text(json.dumps(data, indent=2, sort_keys=True) + "\n"))
+
+
+def _read_rows(path: Path) -> list[dict]:
+    """The rows of an earlier scaling.csv, typed; a file that is not one -> `UsageError`."""
+    import csv
+
+    from gi_bench.errors import UsageError
+
+    def num(text: str, cast):
+        return None if text in ("", None) else cast(text)
+
+    with open(path, newline="") as f:
+        reader = csv.DictReader(f)
+        if tuple(reader.fieldnames or ()) != CSV_COLUMNS:
+            raise UsageError(f"{path} is not a gi-bench scaling table (columns {reader.fieldnames}); "
+                             "rerun with --overwrite or use another --out")
+        try:
+            rows = [dict(r, primitives=int(r["primitives"]), queries=int(r["queries"]), repeat=int(r["repeat"]),
+                         peak_bytes=num(r["peak_bytes"], int), seconds=num(r["seconds"], float),
+                         parameters=num(r["parameters"], int)) for r in reader]
+        except (TypeError, ValueError) as exc:
+            raise UsageError(f"{path} has a damaged row ({exc}); rerun with --overwrite") from None
+    return [r for r in rows if r["status"] in STATUSES]
+
+
+def _prior_rows(out: Path, config: ScalingConfig) -> list[dict]:
+    """Rows of an earlier run in `out` that this run may reuse; other settings -> `UsageError`."""
+    from gi_bench.errors import UsageError
+
+    csv_path, json_path = out / CSV_NAME, out / JSON_NAME
+    if not csv_path.exists():
+        return []
+    try:
+        prior = json.loads(json_path.read_text())["config"]
+    except (OSError, ValueError, KeyError, TypeError):
+        raise UsageError(f"{csv_path} exists but {json_path} is missing or damaged, so its settings are unknown; "
+                         "rerun with --overwrite to start afresh, or use another --out") from None
+    now = config.to_dict()
+    diffs = [f"{k} {prior.get(k)!r} -> {now[k]!r}" for k in RESUME_FIELDS if prior.get(k) != now[k]]
+    if diffs:
+        raise UsageError(f"{out} holds a sweep measured with other settings ({'; '.join(diffs)}); "
+                         "rerun with --overwrite to start afresh, or use another --out")
+    return _read_rows(csv_path)
+
+
+def _is_timeout(row: dict) -> bool:
+    return row["status"] == "error" and "time limit" in (row.get("message") or "")
+
+
+def _row(config: ScalingConfig, model: str, kernel: str, primitives: int, repeat: int, status: str,
+         point: ScalingPoint | None = None, message: str = "") -> dict:
+    return {"model": model, "kernel": kernel, "mode": config.mode, "device": config.device,
+            "primitives": primitives, "queries": config.queries, "repeat": repeat, "status": status,
+            "peak_bytes": point.peak_bytes if point else None, "seconds": point.seconds if point else None,
+            "parameters": point.parameters if point else None,
+            "message": " ".join((point.message if point else message).split())[:500]}
+
+
+def summarize(rows: list[dict]) -> list[dict]:
+    """One row per (model, kernel, mode, device, primitives, queries): median, min and max over the ``ok`` repeats;
+    status ``ok`` when every repeat is, else the first failure (``oom`` > ``error`` > ``skipped``)."""
+    import statistics
+
+    groups: dict[tuple, list[dict]] = {}
+    for r in rows:
+        groups.setdefault((r["model"], r["kernel"], r["mode"], r["device"], r["primitives"], r["queries"]),
+                          []).append(r)
+    out = []
+    for key, members in groups.items():
+        ok = [r for r in members if r["status"] == "ok"]
+        failed = [r for r in members if r["status"] != "ok"]
+        status = "ok" if not failed else next(s for s in ("oom", "error", "skipped")
+                                              if any(r["status"] == s for r in failed))
+        s = dict(zip(("model", "kernel", "mode", "device", "primitives", "queries"), key, strict=True))
+        s.update(status=status, repeats=len(members), ok=len(ok),
+                 parameters=next((r["parameters"] for r in members if r["parameters"] is not None), None),
+                 message=next((r["message"] for r in failed if r["status"] == status), ""))
+        for col in ("peak_bytes", "seconds"):
+            values = [r[col] for r in ok if r[col] is not None]
+            med = statistics.median(values) if values else None
+            s[f"{col}_median"] = (int(med) if col == "peak_bytes" else med) if values else None
+            s[f"{col}_min"] = min(values) if values else None
+            s[f"{col}_max"] = max(values) if values else None
+        out.append(s)
+    order = {c: i for i, c in enumerate(dict.fromkeys((r["model"], r["kernel"]) for r in rows))}  # curves as given
+    return sorted(out, key=lambda s: (order[s["model"], s["kernel"]], s["mode"], s["device"], s["queries"],
+                                      s["primitives"]))
+
+
+def run_scaling(config: ScalingConfig, progress=None) -> ScalingReport:
+    """Measure every point of `config` (one fresh subprocess per repeat), resuming from an earlier run in
+    ``config.out``, and write scaling.csv, scaling_summary.csv, scaling.json and scaling.png/.svg there.
+
+    Per curve, sizes run in ascending order; after an ``oom`` (or a point over the time limit) the curve's remaining
+    repeats and larger sizes are ``skipped``. An error in one point is recorded with its message and the sweep goes
+    on. The CSV is rewritten after every point, so an interrupted run resumes where it stopped. `progress` (e.g.
+    `print`) receives one line per point.
+    """
+    from gi_bench.baselines.registry import preset_names
+    from gi_bench.errors import UsageError
+
+    config.check()
+    say = progress or (lambda _line: None)
+    out = Path(config.out)
+    if out.exists() and not out.is_dir():
+        raise UsageError(f"--out {out} is a file; give a folder")
+    out.mkdir(parents=True, exist_ok=True)
+    presets = {}
+    for m in config.models:
+        names = preset_names(m)
+        if config.preset is None:
+            presets[m] = DEFAULT_PRESET if DEFAULT_PRESET in names else None
+        elif config.preset in names:
+            presets[m] = config.preset
+        else:
+            raise UsageError(f"model {m!r} has no preset {config.preset!r}; choose one of {', '.join(names)}")
+
+    prior = [] if config.overwrite else _prior_rows(out, config)
+    key_of = lambda r: (r["model"], r["kernel"], r["primitives"], r["repeat"])  # noqa: E731
+    prior_by_key = {key_of(r): r for r in prior}
+    plan = [(m, k, n, rep) for m, k in config.curves() for n in config.primitives for rep in range(config.repeats)]
+    reusable = sum(1 for p in plan if p in prior_by_key and prior_by_key[p]["status"] in REUSED_STATUSES)
+    if prior:
+        say(f"resuming from {out / CSV_NAME}: {reusable} of {len(plan)} points already measured are not re-run "
+            "(--overwrite starts afresh)")
+    limit = config.limit_bytes or default_limit_bytes()
+    paths = {"csv": str(out / CSV_NAME), "summary": str(out / SUMMARY_NAME), "json": str(out / JSON_NAME),
+             "png": str(out / PNG_NAME), "svg": str(out / SVG_NAME)}
+    meta = {"format_version": FORMAT_VERSION, "gi_bench": _package_version("gi-bench"),
+            "torch": _package_version("torch"), "date": datetime.now(UTC).isoformat(timespec="seconds"),
+            "machine": machine_info(), "config": config.to_dict(), "presets": presets, "limit_bytes_used": limit,
+            "curves": [list(c) for c in config.curves()], "state": "running", "files": paths}
+    _write_json(out / JSON_NAME, meta)  # first, so that a run cut off now can be resumed
+
+    done: dict[tuple, dict] = {}
+    failed_at: dict[tuple, tuple[int, str]] = {}  # curve -> (smallest size that failed, why)
+    measured = reused = 0
+    device_names = set()
+    for i, (model, kernel, n, rep) in enumerate(plan, 1):
+        curve, key = (model, kernel), (model, kernel, n, rep)
+        label = f"[{i}/{len(plan)}] {model} {kernel} N={n} repeat {rep + 1}/{config.repeats}"
+        if curve in failed_at and n >= failed_at[curve][0]:
+            row = _row(config, model, kernel, n, rep, "skipped",
+                       message=f"size {failed_at[curve][0]} {failed_at[curve][1]}; larger sizes cannot do better")
+            say(f"{label}: skipped")
+        elif key in prior_by_key and prior_by_key[key]["status"] in REUSED_STATUSES:
+            row = prior_by_key[key]
+            reused += 1
+            say(f"{label}: {row['status']} (already measured)")
+        else:
+            spec = ScalingSpec(model=model, primitives=n, queries=config.queries, mode=config.mode,
+                               device=config.device, preset=presets[model],
+                               config_overrides={} if kernel == NO_KERNEL else {"attention": kernel},
+                               seed=config.seed, threads=config.threads)
+            try:
+                point = measure(spec, limit_bytes=limit, timeout_s=config.timeout_s)
+            except Exception as exc:  # noqa: BLE001 - one bad point never ends the sweep
+                point = ScalingPoint(spec, "error", message=f"{type(exc).__name__}: {exc}")
+            measured += 1
+            if point.info.get("device_name"):
+                device_names.add(point.info["device_name"])
+            row = _row(config, model, kernel, n, rep, point.status, point)
+            peak = f"{row['peak_bytes'] / 2**20:.0f} MiB " if row["peak_bytes"] is not None else ""
+            secs = f"{row['seconds']:.2f} s " if row["seconds"] is not None else ""
+            say(f"{label}: {row['status']} {peak}{secs}{row['message']}".rstrip())
+        if curve not in failed_at and (row["status"] == "oom" or _is_timeout(row)):
+            failed_at[curve] = (n, "ran out of memory" if row["status"] == "oom" else "ran over the time limit")
+        done[key] = row
+        # rows of this plan so far, then earlier rows not reached yet (or not in this plan): nothing measured is lost
+        _write_csv(out / CSV_NAME, CSV_COLUMNS, [*done.values(), *(r for k, r in prior_by_key.items()
+                                                                   if k not in done)])
+    rows = [*done.values(), *(r for k, r in prior_by_key.items() if k not in done)]
+    summary = summarize(rows)
+    _write_csv(out / SUMMARY_NAME, SUMMARY_COLUMNS, summary)
+    plot_scaling(summary, out / PNG_NAME, out / SVG_NAME, config)
+    counts = {s: sum(1 for r in rows if r["status"] == s) for s in STATUSES}
+    meta.update(state="complete", counts=counts, measured=measured, reused=reused,
+                device_names=sorted(device_names))
+    _write_json(out / JSON_NAME, meta)
+    return ScalingReport(config, rows, summary, paths, measured, reused, limit)
+
+
+# --- the figure ---------------------------------------------------------------------------------
+
+_COLOURS = ("#1f77b4", "#d62728", "#2ca02c", "#9467bd", "#ff7f0e", "#8c564b")
+_STYLES = {"math": "-", "efficient": "--", NO_KERNEL: "-"}
+_MARKERS = {"math": "o", "efficient": "s", NO_KERNEL: "D"}
+_NAMES = {"lte": "LTE", "renderformer": "RenderFormer", "constant": "constant"}
+
+
+def _curve_label(model: str, kernel: str) -> str:
+    name = _NAMES.get(model, model)
+    return name if kernel == NO_KERNEL else f"{name} ({kernel} attention)"
+
+
+def plot_scaling(summary: list[dict], png: Path, svg: Path, config: ScalingConfig) -> None:
+    """Two log-log panels, peak memory and time against primitives, one line per (model, kernel): the median
+    with min-max bars; a point that ran out of memory (or over the time limit) is an "x" on the top edge, labelled;
+    O(N) and O(N^2) reference slopes in light grey. Written with matplotlib's Agg canvas (no display, no pyplot)."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    style = {"font.size": 8, "axes.titlesize": 8, "axes.labelsize": 8, "legend.fontsize": 7,
+             "xtick.labelsize": 7, "ytick.labelsize": 7, "axes.spines.top": False, "axes.spines.right": False,
+             "font.family": "DejaVu Sans", "svg.fonttype": "none", "lines.linewidth": 1.2}
+    import matplotlib
+
+    with matplotlib.rc_context(style):
+        fig = Figure(figsize=(7.0, 2.9), constrained_layout=True)
+        FigureCanvasAgg(fig)
+        axes = fig.subplots(1, 2)
+        curves = list(dict.fromkeys((s["model"], s["kernel"]) for s in summary))
+        panels = (("peak_bytes", 2**-20, "peak memory (MiB)", "(a) peak memory"),
+                  ("seconds", 1.0, "time per call (s)", "(b) run time"))
+        for ax, (col, scale, ylabel, title) in zip(axes, panels, strict=True):
+            _plot_panel(ax, summary, curves, col, scale)
+            ax.set_xlabel("primitives N (scene points)")
+            ax.set_ylabel(ylabel)
+            ax.set_title(title, loc="left")
+        handles, labels = axes[0].get_legend_handles_labels()
+        if handles:
+            fig.legend(handles, labels, frameon=False, loc="outside lower center", ncol=min(len(handles), 4))
+        threads = ("torch default threads" if config.threads is None
+                   else f"{config.threads} thread{'s' * (config.threads > 1)}")
+        fig.suptitle(f"{config.mode}, {config.device}, {config.queries} queries, {threads}; "
+                     f"median of {config.repeats} fresh processes, bars min-max", fontsize=7)
+        _atomic_write(png, lambda tmp: fig.savefig(tmp, format="png", dpi=200))
+        _atomic_write(svg, lambda tmp: fig.savefig(tmp, format="svg"))
+
+
+def _compact(value: float) -> str:
+    """Tick text without exponents: 0.05, 3, 250, 4k, 16k, 2.5M."""
+    for div, suffix in ((1e9, "G"), (1e6, "M"), (1e3, "k")):
+        if abs(value) >= div:
+            return f"{value / div:.3g}{suffix}"
+    return f"{value:.3g}"
+
+
+def _log_axis_ticks(axis, ticks=None) -> None:
+    """Plain tick labels on a log axis: `ticks` when given (the measured sizes), else the decades, plus labelled
+    minor ticks while the view spans less than about a decade and a half (else a decade-free axis has no text)."""
+    from matplotlib import ticker
+
+    class Minor(ticker.Formatter):
+        def __call__(self, x, pos=None):
+            lo, hi = sorted(self.axis.get_view_interval())
+            return _compact(x) if lo > 0 and hi / lo < 30 and str(round(x / 10 ** math.floor(math.log10(x)), 6))[
+                0] in "25" else ""
+
+    if ticks is not None:
+        axis.set_major_locator(ticker.FixedLocator(sorted(ticks)))
+        axis.set_minor_locator(ticker.NullLocator())
+    else:
+        axis.set_minor_formatter(Minor())
+    axis.set_major_formatter(ticker.FuncFormatter(lambda x, _pos: _compact(x)))
+
+
+def _plot_panel(ax, summary: list[dict], curves: list[tuple], col: str, scale: float) -> None:
+    ax.set_xscale("log")
+    ax.set_yscale("log")
+    _log_axis_ticks(ax.xaxis, {s["primitives"] for s in summary})
+    _log_axis_ticks(ax.yaxis)
+    ax.grid(True, which="major", color="0.9", linewidth=0.6)
+    xs_all, ys_all, medians, failures = [], [], [], []
+    for i, (model, kernel) in enumerate(curves):
+        rows = sorted((s for s in summary if (s["model"], s["kernel"]) == (model, kernel)),
+                      key=lambda s: s["primitives"])
+        colour = _COLOURS[i % len(_COLOURS)]
+        pts = [(s["primitives"], s[f"{col}_median"] * scale, s[f"{col}_min"] * scale, s[f"{col}_max"] * scale)
+               for s in rows if s[f"{col}_median"] is not None and s[f"{col}_min"] * scale > 0]
+        if pts:
+            x, y, lo, hi = (list(v) for v in zip(*pts, strict=True))
+            ax.errorbar(x, y, yerr=[[a - b for a, b in zip(y, lo, strict=True)],
+                                    [b - a for a, b in zip(y, hi, strict=True)]],
+                        color=colour, linestyle=_STYLES.get(kernel, "-"), marker=_MARKERS.get(kernel, "o"),
+                        markersize=3.5, capsize=2, elinewidth=0.8, label=_curve_label(model, kernel))
+            xs_all += x
+            ys_all += lo + hi
+            medians += list(zip(x, y, strict=True))
+        fail = next((s for s in rows if s["status"] in ("oom", "error") and s["ok"] == 0), None)
+        if fail is not None:
+            what = "OOM" if fail["status"] == "oom" else ("time limit" if "time limit" in fail["message"]
+                                                          else "error")
+            failures.append((fail["primitives"], what, colour, pts[-1][:2] if pts else None))
+            xs_all.append(fail["primitives"])
+    if not xs_all:
+        ax.text(0.5, 0.5, "no points", transform=ax.transAxes, ha="center", va="center", color="0.4")
+        return
+    x_lo, x_hi = min(xs_all) / 1.4, max(xs_all) * 1.4
+    if ys_all:
+        y_lo, y_hi = min(ys_all) / 2.0, max(ys_all) * (6.0 if failures else 2.5)
+    else:
+        ax.text(0.5, 0.5, "no successful points", transform=ax.transAxes, ha="center", va="center", color="0.4")
+        y_lo, y_hi = 0.1, 10.0
+    ax.set_autoscale_on(False)  # the limits are ours (autoscaling equal values on a log axis only warns)
+    ax.set_xlim(x_lo, x_hi)
+    ax.set_ylim(y_lo, y_hi)
+    # reference slopes through the smallest point, clipped to the axes
+    x0 = min((x for x, _ in medians), default=None)
+    for power, text in ((1, "O(N)"), (2, "O(N²)")) if x0 is not None else ():
+        y0 = min(y for x, y in medians if x == x0)
+        x_end = min(x_hi, x0 * (y_hi / y0) ** (1 / power))
+        ax.plot([x0, x_end], [y0, y0 * (x_end / x0) ** power], color="0.78", linewidth=0.8, linestyle=":",
+                zorder=0)
+        ax.annotate(text, (x_end, y0 * (x_end / x0) ** power), xytext=(-2, -2), textcoords="offset points",
+                    ha="right", va="top", color="0.6", fontsize=6)
+    same_x: dict[int, int] = {}
+    for x0_fail, what, colour, last in failures:
+        j = same_x[x0_fail] = same_x.get(x0_fail, -1) + 1  # failures at one size: side by side, labels stacked
+        n_here = sum(1 for f in failures if f[0] == x0_fail)
+        x = x0_fail * 1.07 ** (j - (n_here - 1) / 2)
+        top = y_hi / 1.25
+        if last is not None:
+            ax.plot([last[0], x], [last[1], top], color=colour, linestyle=":", linewidth=0.8)
+        ax.plot([x], [top], marker="x", color=colour, markersize=6, markeredgewidth=1.5, linestyle="none",
+                clip_on=False)
+        ax.annotate(what, (x, top), xytext=(0, 4 + 8 * j), textcoords="offset points", ha="center", va="bottom",
+                    color=colour, fontsize=6, annotation_clip=False)
+    ax.set_xlim(x_lo, x_hi)
+    ax.set_ylim(y_lo, y_hi)
+
+
+# --- command line -------------------------------------------------------------------------------
+
+
+def add_parser(sub) -> None:
+    """Add ``gi-bench scaling`` to an argparse subparsers object (stdlib only: the CLI calls this at start-up)."""
+    import argparse
+
+    def positive(cast, what: str):
+        def parse(text: str):
+            try:
+                value = cast(text)
+            except ValueError:
+                raise argparse.ArgumentTypeError(f"{what} must be a number, got {text!r}") from None
+            if not value > 0 or (cast is float and not math.isfinite(value)):
+                raise argparse.ArgumentTypeError(f"{what} must be > 0, got {text!r}")
+            return value
+
+        return parse
+
+    p = sub.add_parser(
+        "scaling", help="peak memory and time against number of primitives (fresh process per point; resumable)",
+        description="Measure each model's peak memory and run time against the number of scene points, each "
+                    "repeat of each point in a fresh subprocess, under a memory limit: a point over it is marked oom "
+                    "and the curve's larger sizes are skipped. Writes scaling.csv, scaling_summary.csv, "
+                    "scaling.json and scaling.png/.svg into DIR; a rerun reuses the points DIR already has.",
+    )
+    p.add_argument("--out", required=True, metavar="DIR", help="folder for the table, summary and figure")
+    p.add_argument("--models", default=",".join(DEFAULT_MODELS), metavar="M,...",
+                   help=f"models, comma-separated (default: {','.join(DEFAULT_MODELS)})")
+    p.add_argument("--primitives", default=",".join(f"{n:g}" for n in DEFAULT_PRIMITIVES), metavar="N,...",
+                   help="numbers of scene points, e.g. 1e3,4096,1.6e4 (default: 1e3 to 2.56e5, x4 steps)")
+    p.add_argument("--queries", type=positive(int, "--queries"), default=8192, metavar="Q",
+                   help="query points per call (default: 8192, one training step's worth)")
+    p.add_argument("--mode", choices=MODES, default="infer", help="forward pass, or a training step (infer)")
+    p.add_argument("--device", choices=("cpu", "cuda"), default="cpu", help="where the models run (cpu)")
+    p.add_argument("--repeats", type=positive(int, "--repeats"), default=3, metavar="R",
+                   help="fresh processes per point; the summary gives median, min and max (3)")
+    p.add_argument("--limit-gb", type=positive(float, "--limit-gb"), default=None, metavar="G",
+                   help=f"memory limit per point in GiB of process RSS (default: {DEFAULT_LIMIT_FRACTION:.0%} "
+                        "of the memory available at the start)")
+    p.add_argument("--kernels", default=None, metavar="K,...",
+                   help="RenderFormer attention kernels, one curve each: math, efficient (default: both)")
+    p.add_argument("--threads", type=positive(int, "--threads"), default=1, metavar="T",
+                   help="CPU threads per point (default: 1, for comparable timings)")
+    p.add_argument("--preset", default=None, metavar="P",
+                   help=f"model preset (default: {DEFAULT_PRESET} where the model has it)")
+    p.add_argument("--timeout-s", type=positive(float, "--timeout-s"), default=1800.0, metavar="S",
+                   help="time limit per point; over it the point is an error and larger sizes are skipped (1800)")
+    p.add_argument("--overwrite", action="store_true", help="discard the points DIR already has and start afresh")
+    p.set_defaults(func=cmd_scaling)
+
+
+def config_from_args(args) -> ScalingConfig:
+    """The `ScalingConfig` of parsed ``gi-bench scaling`` arguments; bad values -> `UsageError`."""
+    config = ScalingConfig(
+        out=args.out, models=parse_names(args.models, "models"), primitives=parse_primitives(args.primitives),
+        queries=args.queries, mode=args.mode, device=args.device, repeats=args.repeats,
+        limit_bytes=None if args.limit_gb is None else int(args.limit_gb * 2**30),
+        kernels=None if args.kernels is None else parse_names(args.kernels, "kernels"), threads=args.threads,
+        preset=args.preset, timeout_s=args.timeout_s, overwrite=args.overwrite)
+    config.check()
+    return config
+
+
+def cmd_scaling(args) -> int:
+    config = config_from_args(args)
+    report = run_scaling(config, progress=lambda line: print(line, flush=True))
+    print()
+    print(report.table())
+    print(f"\nmeasured {report.measured} point(s) in fresh processes, reused {report.reused}; "
+          f"memory limit {report.limit_bytes / 2**30:.2f} GiB per point")
+    for what in ("csv", "summary", "json", "png", "svg"):
+        print(f"{what:>8}: {report.paths[what]}")
+    return 0
 
 
 def _main(argv: list[str]) -> int:

@@ -1,0 +1,134 @@
+"""`gi-bench demo`: the whole journey of a user on the embedded `tiny` preset, resumable step by step.
+
+    DIR/dataset/                 gi-bench generate --preset tiny (with references)
+    DIR/submissions/<method>/    gi-bench evaluate on the test split: the two shipped checkpoints
+                                 (checkpoints/lte-tiny, checkpoints/renderformer-tiny) and the constant anchor,
+                                 each scored (results.json + per-view PNGs)
+    DIR/tradeoff/                gi-bench tradeoff: path tracing at 1, 2, 4, ... spp against the models
+    DIR/scaling/                 gi-bench scaling: peak memory and time against scene size (LTE against the
+                                 RenderFormer baseline's two attention kernels), a small CPU sweep
+    DIR/site/index.html          gi-bench leaderboard over all of the above
+
+Each step is skipped when its output is complete (a rerun after an interruption goes on from there);
+the leaderboard is rebuilt every time. A checkout of gi-bench ships the checkpoints; an installed copy
+without them evaluates the constant anchor only and says so.
+"""
+
+from __future__ import annotations
+
+import sys
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from gi_bench.errors import UsageError
+
+DEMO_SPLIT = "test"
+SHIPPED = ("lte-tiny", "renderformer-tiny")
+# small enough for a 2-core laptop in about a minute, large enough to show the slopes apart
+DEMO_SCALING_PRIMITIVES = (1024, 4096, 8192)
+DEMO_SCALING_QUERIES = 4096
+
+
+@dataclass
+class DemoReport:
+    out: Path
+    dataset_table: str
+    results_table: str
+    tradeoff_table: str
+    scaling_table: str
+    site: Path
+    notes: list[str] = field(default_factory=list)
+
+    def text(self) -> str:
+        parts = ["== dataset (gi-bench generate --preset tiny) ==", self.dataset_table, "",
+                 f"== scores on the {DEMO_SPLIT} split (gi-bench evaluate + score) ==", self.results_table, "",
+                 "== run time against error (gi-bench tradeoff) ==", self.tradeoff_table, "",
+                 "== memory scaling (gi-bench scaling) ==", self.scaling_table, ""]
+        parts += [f"note: {n}" for n in self.notes]
+        parts.append(f"leaderboard page: {self.site / 'index.html'} (open it in a browser; no server needed)")
+        return "\n".join(parts)
+
+
+def _evaluate_in_subprocess(model: str, data: Path, sub: Path, name: str, overwrite: bool) -> None:
+    import subprocess
+
+    cmd = [sys.executable, "-m", "gi_bench.cli", "evaluate", model, "--data", str(data), "--split", DEMO_SPLIT,
+           "--out", str(sub), "--name", name, *(["--overwrite"] if overwrite else [])]
+    proc = subprocess.run(cmd, capture_output=True, text=True)
+    if proc.returncode != 0:
+        last = (proc.stderr.strip().splitlines() or ["(no message)"])[-1]
+        raise UsageError(f"evaluating {name} failed: {last.removeprefix('gi-bench: error: ')}")
+
+
+def checkpoints_dir() -> Path:
+    return Path(__file__).resolve().parents[2] / "checkpoints"
+
+
+def _say(text: str) -> None:
+    print(f"gi-bench demo: {text}", file=sys.stderr, flush=True)
+
+
+def run_demo(out: str | Path, workers: int = 1, overwrite: bool = False, executor: str = "local",
+             dask_address: str | None = None) -> DemoReport:
+    import json
+
+    from gi_bench.benchmark.leaderboard import build_leaderboard
+    from gi_bench.benchmark.scaling import ScalingConfig, run_scaling
+    from gi_bench.benchmark.score import results_table
+    from gi_bench.benchmark.tradeoff import TradeoffConfig, format_table, run_tradeoff
+    from gi_bench.dataset.generate import GenerateConfig, generate_dataset
+
+    out = Path(out).expanduser().absolute()
+    if out.exists() and not out.is_dir():
+        raise UsageError(f"--out {str(out)!r} is an existing file; choose a folder for the demo")
+    data = out / "dataset"
+    _say(f"1/5 dataset: generating the tiny preset into {str(data)!r} (resumes)")
+    gen = generate_dataset(GenerateConfig(out=data, preset="tiny", seed=0, workers=workers, overwrite=overwrite,
+                                          executor=executor, dask_address=dask_address))
+
+    notes = []
+    models = []
+    for name in SHIPPED:
+        path = checkpoints_dir() / name / "model.pt"
+        if path.is_file():
+            models.append((name, str(path)))
+        else:
+            notes.append(f"shipped checkpoint {name} not found at {str(path)!r} (an installed copy without the "
+                         "repository's checkpoints/); evaluated the constant anchor only")
+    models.append(("constant", "constant"))
+    results = []
+    for k, (name, model) in enumerate(models, 1):
+        sub = out / "submissions" / name
+        done = (sub / "submission.json").is_file() and (sub / "results.json").is_file()
+        if done and not overwrite:
+            _say(f"2/5 evaluate [{k}/{len(models)}] {name}: already scored in {str(sub)!r}")
+        else:
+            _say(f"2/5 evaluate [{k}/{len(models)}] {name} on the {DEMO_SPLIT} split (a fresh process, so that its "
+                 "peak memory is its own)")
+            _evaluate_in_subprocess(model, data, sub, name, overwrite=overwrite or (sub / "submission.json").exists())
+        results.append(sub / "results.json")
+    docs = [json.loads(p.read_text()) for p in results]
+
+    trade_dir = out / "tradeoff"
+    if (trade_dir / "tradeoff.json").is_file() and not overwrite:
+        _say("3/5 tradeoff: already done")
+        summary = json.loads((trade_dir / "tradeoff.json").read_text())
+        tradeoff_table = format_table(summary)
+    else:
+        _say("3/5 tradeoff: path tracing at 1, 2, 4, ... spp against each model's inference")
+        report = run_tradeoff(TradeoffConfig(data=data, out=trade_dir, split=DEMO_SPLIT,
+                                             submissions=tuple(r.parent for r in results), overwrite=True))
+        tradeoff_table = report.table
+
+    scale_dir = out / "scaling"
+    _say("4/5 scaling: peak memory and time against scene size (each point a fresh process; resumes)")
+    scaling = run_scaling(ScalingConfig(out=str(scale_dir), models=("lte", "renderformer"),
+                                        primitives=DEMO_SCALING_PRIMITIVES, queries=DEMO_SCALING_QUERIES, repeats=1,
+                                        overwrite=overwrite))
+    _say("5/5 leaderboard")
+    site = build_leaderboard(results, out / "site", tradeoff=trade_dir, scaling=scale_dir, overwrite=True)
+    return DemoReport(out=out, dataset_table=gen.table(), results_table=results_table(docs),
+                      tradeoff_table=tradeoff_table, scaling_table=scaling.table(), site=site.out,
+                      notes=notes)
+
+
