@@ -815,11 +815,12 @@ def _check_out(out: Path, overwrite: bool) -> bool:
 
 
 def build_leaderboard(results: list[Path], out: Path, tradeoff: Path | None = None, scaling: Path | None = None,
-                      overwrite: bool = False) -> LeaderboardReport:
+                      overwrite: bool = False, stress: Path | None = None) -> LeaderboardReport:
     """Build the static leaderboard site of `results` (results.json files of one dataset and split) in `out`.
 
     `tradeoff` / `scaling`: the --out folders of `gi-bench tradeoff` / `gi-bench scaling`, whose plots (and
-    summaries) go under the table. Raises UsageError (one line: the problem and the fix) on bad input; `out`
+    summaries) go under the table; `stress`: the --out folder of `gi-bench stress`, whose checks are summarised
+    per axis (and its full report linked). Raises UsageError (one line: the problem and the fix) on bad input; `out`
     then is left as it was.
     """
     from gi_bench import __version__
@@ -829,11 +830,12 @@ def build_leaderboard(results: list[Path], out: Path, tradeoff: Path | None = No
     entries = _load_results([Path(p) for p in results])
     _check_folder(tradeoff, "--tradeoff", "gi-bench tradeoff")
     _check_folder(scaling, "--scaling", "gi-bench scaling")
+    _check_folder(stress, "--stress", "gi-bench stress")
     replace = _check_out(out, overwrite)
     out.parent.mkdir(parents=True, exist_ok=True)
     tmp = make_temp_dir(out.parent, "leaderboard")
     try:
-        report = _write_site(tmp, out, entries, tradeoff, scaling, __version__)
+        report = _write_site(tmp, out, entries, tradeoff, scaling, __version__, stress)
         aside = None
         if replace:
             aside = out.with_name(f".trash-{out.name}-{new_token()}")
@@ -855,8 +857,61 @@ def build_leaderboard(results: list[Path], out: Path, tradeoff: Path | None = No
     return report
 
 
+def _collect_stress(folder: Path | None, assets: _Assets) -> dict | None:
+    """The stress report's checks (stress.json) and a copy of its stress.html, or None without --stress."""
+    if folder is None:
+        return None
+    path = folder / "stress.json"
+    if not path.is_file():
+        return {"checks": [], "notes": [f"{str(folder)!r} has no stress.json (run gi-bench stress --out DIR)"],
+                "html": None, "meta": {}}
+    try:
+        doc = json.loads(path.read_text(encoding="utf-8"))
+        checks = [c for c in doc["checks"] if isinstance(c, dict)]
+    except (OSError, ValueError, KeyError, TypeError) as exc:
+        raise UsageError(f"--stress: {str(path)!r} is not a gi-bench stress report ({exc}); rerun gi-bench "
+                         "stress") from None
+    html_name = None
+    if (folder / "stress.html").is_file():
+        html_name = assets.copy(folder / "stress.html", "assets/stress.html")
+    meta = {k: doc.get(k) for k in ("profile", "created_utc", "machine", "seconds", "checks", "passed")}
+    return {"checks": checks, "notes": [], "html": html_name, "meta": meta}
+
+
+def _stress_html(info: dict | None) -> str:
+    if info is None:
+        return ""
+    parts = ['<section id="stress"><h2>Numerical stability</h2>']
+    meta = info["meta"]
+    if info["checks"]:
+        parts.append(f'<p class="lead">The stress suite ({_esc(meta.get("profile"))} profile, run '
+                     f'{_esc(meta.get("created_utc"))} on {_esc(meta.get("machine"))}): references, models and '
+                     'metrics at the edges — light over 10 decades, far-away and rescaled scenes, degenerate '
+                     'geometry, extreme materials and lights, model numerics, metric edge cases. '
+                     f'{_esc(meta.get("passed"))} of {_esc(meta.get("checks"))} checks passed.</p>')
+        axes: dict[str, list[dict]] = {}
+        for c in info["checks"]:
+            axes.setdefault(str(c.get("axis")), []).append(c)
+        rows = []
+        for axis, checks in axes.items():
+            failed = [c for c in checks if not c.get("passed")]
+            first = (f'{_esc(failed[0].get("case"))}: {_esc(failed[0].get("quantity"))} = '
+                     f'{_esc(failed[0].get("value"))}') if failed else "–"
+            rows.append(f"<tr><td><code>{_esc(axis)}</code></td><td class=\"num\">{len(checks)}</td>"
+                        f"<td class=\"num\">{len(checks) - len(failed)}</td><td class=\"num\">{len(failed)}</td>"
+                        f"<td>{first}</td></tr>")
+        parts.append('<table class="data"><thead><tr><th>Axis</th><th>Checks</th><th>Passed</th><th>Failed</th>'
+                     '<th>First failure</th></tr></thead><tbody>' + "".join(rows) + "</tbody></table>")
+    if info["html"]:
+        parts.append(f'<p><a id="stress-report" href="{_esc(info["html"])}">Every check, with its measured value '
+                     "and tolerance</a></p>")
+    parts.append(_notes_html(info["notes"]))
+    parts.append("</section>")
+    return "".join(parts)
+
+
 def _write_site(site: Path, out: Path, entries: list[_Entry], tradeoff: Path | None, scaling: Path | None,
-                version: str) -> LeaderboardReport:
+                version: str, stress: Path | None = None) -> LeaderboardReport:
     assets = _Assets(site)
     dataset = entries[0].doc["dataset"]
     metric_columns = _metric_columns(entries)
@@ -892,6 +947,7 @@ def _write_site(site: Path, out: Path, entries: list[_Entry], tradeoff: Path | N
 
     tradeoff_info = _collect_tradeoff(tradeoff, assets)
     scaling_info = _collect_plot_folder(scaling, SCALING_FILES, "--scaling", "gi-bench scaling", assets)
+    stress_info = _collect_stress(stress, assets)
 
     scenes = sorted({sid for r in rows for sid in r["per_scene"]})
     absent_all: dict[str, str] = {}
@@ -930,6 +986,8 @@ def _write_site(site: Path, out: Path, entries: list[_Entry], tradeoff: Path | N
         nav.append(("#tradeoff", "Run time against error"))
     if scaling_info is not None:
         nav.append(("#scaling", "Memory scaling"))
+    if stress_info is not None:
+        nav.append(("#stress", "Numerical stability"))
     nav += [("#scenes", "Per-scene"), ("#methods", "Methods")]
     absent_html = ""
     if absent_all:
@@ -942,7 +1000,7 @@ def _write_site(site: Path, out: Path, entries: list[_Entry], tradeoff: Path | N
         css=_site_asset("leaderboard.css"), js=_site_asset("leaderboard.js"), facts=facts_html,
         nav="".join(f'<a href="{h}">{_esc(t)}</a>' for h, t in nav), scenes=len(scenes), split=_esc(dataset["split"]),
         table=_main_table(rows, columns, sort_col, sort_dir), absent=absent_html,
-        tradeoff=_tradeoff_html(tradeoff_info), scaling=_scaling_html(scaling_info),
+        tradeoff=_tradeoff_html(tradeoff_info), scaling=_scaling_html(scaling_info) + _stress_html(stress_info),
         scene_sections=(f'<p class="hint">{scene_links}</p>' if scenes else "")
         + "".join(_scene_html(s, rows, metric_columns, images) for s in scenes),
         method_cards="".join(_method_card(r) for r in rows), created=_esc(created), data_id=DATA_ELEMENT_ID,
@@ -976,6 +1034,7 @@ def add_parser(sub) -> argparse.ArgumentParser:
     p.add_argument("--out", required=True, metavar="SITE_DIR", help="folder to write the site into")
     p.add_argument("--tradeoff", default=None, metavar="DIR", help="the --out folder of gi-bench tradeoff")
     p.add_argument("--scaling", default=None, metavar="DIR", help="the --out folder of gi-bench scaling")
+    p.add_argument("--stress", default=None, metavar="DIR", help="the --out folder of gi-bench stress")
     p.add_argument("--overwrite", action="store_true", help="replace SITE_DIR if it is a previous leaderboard")
     p.set_defaults(func=cmd_leaderboard)
     return p
@@ -986,7 +1045,7 @@ def cmd_leaderboard(args: argparse.Namespace) -> int:
         [Path(p) for p in args.results], Path(args.out),
         tradeoff=Path(args.tradeoff) if args.tradeoff else None,
         scaling=Path(args.scaling) if args.scaling else None,
-        overwrite=args.overwrite,
+        overwrite=args.overwrite, stress=Path(args.stress) if args.stress else None,
     )
     print(report.summary_line())
     return 0

@@ -4,7 +4,8 @@
 (`to_mitsuba`), runs the adaptive probe-ray estimator (`estimate_irradiance`) on the query
 points and returns, for the points that pass the probe check, irradiance (W·m⁻²), its
 standard error and the samples spent. Points the probe check rejects (occluded, inside
-geometry, back-facing, black) are dropped by the caller from both the queries and the
+geometry, back-facing, black) and points with a zero estimate that look only into empty space
+(``open``: a flipped or exterior face, `gi_bench.render.void`) are dropped by the caller from both the queries and the
 ground truth, and counted per reason in the scene's metadata, never kept silently.
 """
 
@@ -66,10 +67,20 @@ def query_ground_truth(scene: Scene, queries: np.ndarray, settings: ReferenceSet
     est = estimate_irradiance(converted.mi_scene, q[:, :3], q[:, 3:6], target_rel_error=settings.target_rel_error,
                               min_spp=settings.min_spp, max_spp=settings.max_spp, seed=settings.seed)
     keep = np.asarray(est.valid, bool)
+    # a point whose estimate is exactly zero may look into empty space (a flipped face, an exterior face):
+    # drop it as "open" rather than keep a black reference (gi_bench.render.void)
+    zero = keep & np.all(np.nan_to_num(est.irradiance, nan=1.0) == 0.0, axis=1)
+    open_ = np.zeros(len(q), bool)
+    if zero.any():
+        from gi_bench.render.void import faces_void
+
+        open_[zero] = faces_void(converted.mi_scene, q[zero, :3], q[zero, 3:6])
+    keep &= ~open_
     irr, err = est.irradiance[keep], est.stderr[keep]
     spp = est.spp[keep].astype(np.uint32)
     rel = _relative_error(irr, err)
     dropped = {name: int((est.reject_reason == code).sum()) for code, name in enumerate(REJECT_REASONS) if code}
+    dropped["open"] = int(open_.sum())
     stats = {
         "queries_in": int(len(q)),
         "queries_kept": int(keep.sum()),
