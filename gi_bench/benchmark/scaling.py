@@ -44,7 +44,7 @@ atomically (temporary sibling + `os.replace`):
   on the top edge where a curve ran out of memory, grey O(N) and O(N²) slopes.
 
 A rerun into the same folder with the same settings (`RESUME_FIELDS`) measures only what the
-folder lacks (``ok`` and ``oom`` rows are kept, errors measured again); ``overwrite`` starts
+folder lacks (``ok``, ``oom`` and time-out rows are kept, other errors measured again); ``overwrite`` starts
 afresh. This module's top level imports the standard library only: the CLI imports it at start-up.
 """
 
@@ -307,7 +307,7 @@ stays stdlib-only (the CLI imports it at start-up); `ScalingConfig.validate` che
 NO_KERNEL = "-"  # the kernel column of a model without a switch
 DEFAULT_LIMIT_FRACTION = 0.75  # of MemAvailable, when no limit is given
 STATUSES = ("ok", "oom", "error", "skipped")
-REUSED_STATUSES = ("ok", "oom")  # a resumed run keeps these rows; errors are measured again, skips recomputed
+REUSED_STATUSES = ("ok", "oom")  # a resumed run keeps these rows and time-outs; other errors are measured again
 CSV_NAME, SUMMARY_NAME, JSON_NAME = "scaling.csv", "scaling_summary.csv", "scaling.json"
 PNG_NAME, SVG_NAME = "scaling.png", "scaling.svg"
 CSV_COLUMNS = ("model", "kernel", "mode", "device", "primitives", "queries", "repeat", "status", "peak_bytes",
@@ -337,7 +337,7 @@ class ScalingConfig:
     threads: int | None = 1  # 1: comparable CPU timings on a shared machine; None: torch's default
     preset: str | None = None  # None: "tiny" where the model has it, else the model's default
     seed: int = 0
-    timeout_s: float = 1800.0  # per point; a point over it is an error and the curve's larger sizes are skipped
+    timeout_s: float = 600.0  # per point; a point over it is an error and the curve's larger sizes are skipped
     overwrite: bool = False
 
     def validate(self) -> list[str]:
@@ -677,7 +677,11 @@ def run_scaling(config: ScalingConfig, progress=None) -> ScalingReport:
     key_of = lambda r: (r["model"], r["kernel"], r["primitives"], r["repeat"])  # noqa: E731
     prior_by_key = {key_of(r): r for r in prior}
     plan = [(m, k, n, rep) for m, k in config.curves() for n in config.primitives for rep in range(config.repeats)]
-    reusable = sum(1 for p in plan if p in prior_by_key and prior_by_key[p]["status"] in REUSED_STATUSES)
+    def reusable_row(key) -> bool:  # time-outs too: the time limit is one of RESUME_FIELDS
+        row = prior_by_key.get(key)
+        return row is not None and (row["status"] in REUSED_STATUSES or _is_timeout(row))
+
+    reusable = sum(1 for p in plan if reusable_row(p))
     if prior:
         say(f"resuming from {out / CSV_NAME}: {reusable} of {len(plan)} points already measured are not re-run "
             "(--overwrite starts afresh)")
@@ -699,9 +703,9 @@ def run_scaling(config: ScalingConfig, progress=None) -> ScalingReport:
         label = f"[{i}/{len(plan)}] {model} {kernel} N={n} repeat {rep + 1}/{config.repeats}"
         if curve in failed_at and n >= failed_at[curve][0]:
             row = _row(config, model, kernel, n, rep, "skipped",
-                       message=f"size {failed_at[curve][0]} {failed_at[curve][1]}; larger sizes cannot do better")
+                       message=f"not measured: size {failed_at[curve][0]} {failed_at[curve][1]}")
             say(f"{label}: skipped")
-        elif key in prior_by_key and prior_by_key[key]["status"] in REUSED_STATUSES:
+        elif reusable_row(key):
             row = prior_by_key[key]
             reused += 1
             say(f"{label}: {row['status']} (already measured)")
@@ -753,7 +757,8 @@ def _curve_label(model: str, kernel: str) -> str:
 
 def plot_scaling(summary: list[dict], png: Path, svg: Path, config: ScalingConfig) -> None:
     """Two log-log panels, peak memory and time against primitives, one line per (model, kernel): the median
-    with min-max bars; a point that ran out of memory (or over the time limit) is an "x" on the top edge, labelled;
+    with min-max bars; a point that ran out of memory is an "x" on the top edge of both panels, labelled "OOM" (one
+    over the time limit: on the time panel only, labelled "time limit");
     O(N) and O(N^2) reference slopes in light grey. Written with matplotlib's Agg canvas (no display, no pyplot)."""
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
@@ -839,8 +844,9 @@ def _plot_panel(ax, summary: list[dict], curves: list[tuple], col: str, scale: f
         if fail is not None:
             what = "OOM" if fail["status"] == "oom" else ("time limit" if "time limit" in fail["message"]
                                                           else "error")
-            failures.append((fail["primitives"], what, colour, pts[-1][:2] if pts else None))
-            xs_all.append(fail["primitives"])
+            if not (what == "time limit" and col == "peak_bytes"):  # a time-out says nothing about memory
+                failures.append((fail["primitives"], what, colour, pts[-1][:2] if pts else None))
+                xs_all.append(fail["primitives"])
     if not xs_all:
         ax.text(0.5, 0.5, "no points", transform=ax.transAxes, ha="center", va="center", color="0.4")
         return
@@ -916,7 +922,7 @@ def add_parser(sub) -> None:
     p.add_argument("--repeats", type=positive(int, "--repeats"), default=3, metavar="R",
                    help="fresh processes per point; the summary gives median, min and max (3)")
     p.add_argument("--limit-gb", type=positive(float, "--limit-gb"), default=None, metavar="G",
-                   help=f"memory limit per point in GiB of process RSS (default: {DEFAULT_LIMIT_FRACTION:.0%} "
+                   help=f"memory limit per point in GiB of process RSS (default: {DEFAULT_LIMIT_FRACTION * 100:.0f}%% "
                         "of the memory available at the start)")
     p.add_argument("--kernels", default=None, metavar="K,...",
                    help="RenderFormer attention kernels, one curve each: math, efficient (default: both)")
@@ -924,8 +930,8 @@ def add_parser(sub) -> None:
                    help="CPU threads per point (default: 1, for comparable timings)")
     p.add_argument("--preset", default=None, metavar="P",
                    help=f"model preset (default: {DEFAULT_PRESET} where the model has it)")
-    p.add_argument("--timeout-s", type=positive(float, "--timeout-s"), default=1800.0, metavar="S",
-                   help="time limit per point; over it the point is an error and larger sizes are skipped (1800)")
+    p.add_argument("--timeout-s", type=positive(float, "--timeout-s"), default=600.0, metavar="S",
+                   help="time limit per point; over it the point is an error and larger sizes are skipped (600)")
     p.add_argument("--overwrite", action="store_true", help="discard the points DIR already has and start afresh")
     p.set_defaults(func=cmd_scaling)
 

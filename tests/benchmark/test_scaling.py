@@ -147,6 +147,13 @@ def test_command_line_parses_into_a_config(tmp_path):
     assert ScalingConfig(out="x").curves() == [("lte", "-"), ("renderformer", "math"), ("renderformer", "efficient")]
 
 
+def test_help_text_renders(capsys):
+    with pytest.raises(SystemExit) as info:
+        _args(["--help"])
+    assert info.value.code == 0
+    assert "--limit-gb" in capsys.readouterr().out
+
+
 @pytest.mark.parametrize("argv, match", [
     (["--models", "lte,renderfomer"], "unknown model 'renderfomer' \\(did you mean 'renderformer'\\?\\)"),
     (["--primitives", "1e3,x"], "--primitives: 'x' is not a number"),
@@ -231,6 +238,11 @@ def test_a_point_over_the_time_limit_skips_larger_sizes(tmp_path, fake):
     statuses = [r["status"] for r in _read_csv(tmp_path / "scaling.csv")]
     assert statuses == ["error", "skipped", "skipped", "skipped"]
     assert "time limit" in (tmp_path / "scaling.svg").read_text()
+    f = fake()
+    report = run_scaling(_config(tmp_path, models=("lte",), timeout_s=7))  # a time-out is not paid for twice
+    assert f.calls == [] and report.reused == 1
+    with pytest.raises(UsageError, match="timeout_s 7 -> 9"):
+        run_scaling(_config(tmp_path, models=("lte",), timeout_s=9))
 
 
 def test_a_bad_point_is_recorded_and_the_sweep_goes_on(tmp_path, fake):
@@ -244,7 +256,8 @@ def test_a_bad_point_is_recorded_and_the_sweep_goes_on(tmp_path, fake):
     assert report.measured == 12
 
 
-def test_rerun_reuses_measured_points_and_measures_only_new_ones(tmp_path, fake):
+def test_rerun_reuses_measured_points_and_measures_only_new_ones(tmp_path, fake, monkeypatch):
+    monkeypatch.setattr(scaling, "plot_scaling", lambda *a, **k: None)  # the figure is tested elsewhere
     fake(fail={("lte", 512): "error"})
     run_scaling(_config(tmp_path))
     before = (tmp_path / "scaling.csv").read_text()
@@ -268,7 +281,8 @@ def test_rerun_reuses_measured_points_and_measures_only_new_ones(tmp_path, fake)
     assert len(f.calls) == 3 and len(_read_csv(tmp_path / "scaling.csv")) == 3
 
 
-def test_rerun_with_other_settings_is_refused(tmp_path, fake):
+def test_rerun_with_other_settings_is_refused(tmp_path, fake, monkeypatch):
+    monkeypatch.setattr(scaling, "plot_scaling", lambda *a, **k: None)
     fake()
     run_scaling(_config(tmp_path, models=("lte",)))
     with pytest.raises(UsageError, match="other settings \\(queries 64 -> 128\\).*--overwrite"):
