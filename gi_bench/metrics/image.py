@@ -179,7 +179,8 @@ def hdr_flip(pred, gt, mask=None) -> float:
     references away from its native code, which exits the process when the reference is too dark.
     The mean of the per-pixel error map is taken over masked pixels. Unitless; range [0, 1]; lower
     is better; 0 for identical views. A reference that is black everywhere scores 0 against a black
-    prediction and is an error otherwise (FLIP is undefined there).
+    prediction and is an error otherwise (FLIP is undefined there). Predictions that, divided by the reference's
+    maximum luminance, exceed float32 range are clipped to float32's maximum (FLIP is saturated there).
 
     Everything the native code would crash on (empty, wrong channel count, NaN/Inf, negative values)
     raises `MetricInputError` here first.
@@ -194,9 +195,10 @@ def hdr_flip(pred, gt, mask=None) -> float:
             "undefined; drop this view or give it a light"
         )
     ref = np.ascontiguousarray(g / scale, dtype=np.float32)
-    test = np.ascontiguousarray(p / scale, dtype=np.float32)
-    if not np.isfinite(test).all():
-        raise MetricInputError("pred is more than float32 range brighter than gt: HDR-FLIP cannot be computed")
+    # A valid float32 prediction divided by a dim reference's scale can exceed float32 range; FLIP's error is
+    # saturated long before that (the same value at 1e20 and 3e38 times the reference), so clip instead of
+    # overflowing to inf (which used to refuse a valid prediction).
+    test = np.ascontiguousarray(np.minimum(p / scale, np.finfo(np.float32).max), dtype=np.float32)
     import flip_evaluator  # lazy: a native extension, only needed here
 
     error_map, _, _ = flip_evaluator.evaluate(ref, test, "HDR", applyMagma=False, computeMeanError=False)
@@ -267,8 +269,9 @@ def get_image_metric(name: str) -> MetricSpec:
 def score_view(pred, gt, mask=None) -> tuple[dict[str, float], dict[str, str]]:
     """Every image metric of one view: ({metric: value}, {absent metric: reason}).
 
-    SSIM is reported absent (with the reason) for views smaller than 11×11, LPIPS when its weights
-    are not on disk; bad inputs still raise.
+    SSIM is reported absent (with the reason) for views smaller than 11×11, HDR-FLIP for a black
+    reference view with a non-black prediction (undefined there; so one black view cannot make a whole
+    split unscorable), LPIPS when its weights are not on disk; bad inputs still raise.
     """
     _check_view(pred, gt, mask)
     values: dict[str, float] = {}
@@ -281,6 +284,9 @@ def score_view(pred, gt, mask=None) -> tuple[dict[str, float], dict[str, str]]:
                 continue
         if name == "ssim_tonemapped" and min(np.shape(gt)[:2]) < SSIM_WINDOW:
             absent[name] = f"view smaller than the {SSIM_WINDOW}x{SSIM_WINDOW} SSIM window"
+            continue
+        if name == "hdr_flip" and float(luminance(np.asarray(gt, np.float64)).max()) == 0.0 and np.any(pred):
+            absent[name] = "reference view is black everywhere (HDR-FLIP takes its exposure from the reference)"
             continue
         values[name] = spec.function(pred, gt, mask)
     return values, absent

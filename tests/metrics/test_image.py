@@ -262,3 +262,16 @@ def test_score_view_and_registry():
     assert {n for n, s in IMAGE_METRICS.items() if s.higher_is_better} == {"psnr_tonemapped", "ssim_tonemapped"}
     with pytest.raises(UsageError, match="did you mean 'hdr_flip'"):
         get_image_metric("hdrflip")
+
+
+def test_regression_a_black_reference_view_reports_hdr_flip_absent_instead_of_refusing_the_split():
+    from gi_bench.metrics.aggregate import aggregate_views
+    from gi_bench.metrics.image import score_view
+
+    gt = np.zeros((16, 16, 3), np.float32)
+    pred = np.full((16, 16, 3), 0.5, np.float32)
+    values, absent = score_view(pred, gt)
+    assert "hdr_flip" in absent and "hdr_flip" not in values and "black" in absent["hdr_flip"]
+    lit = np.full((16, 16, 3), 0.5, np.float32)
+    agg = aggregate_views({"val_1000000": {"view_00": (pred, gt, None)}, "val_1000001": {"view_00": (lit, lit, None)}})
+    assert agg["mean"]["hdr_flip"] == 0.0 and "hdr_flip" not in agg["per_scene"]["val_1000000"]

@@ -133,7 +133,9 @@ class LightTransportEmbedding(nn.Module):
         """`EncodedScene`, [M, 9] query points -> [M, 3] irradiance (W·m⁻², >= 0)."""
         self._check_device("query_points", query_points)
         check_query_points(query_points)
-        query = query_points.to(device=encoded.anchors.device, dtype=encoded.features.dtype)
+        # The anchors' dtype, not the features': under torch.autocast the features are bf16/fp16, and query
+        # positions cast to them lose all but 8 (11) bits, which moves queries by cm and changes their neighbours.
+        query = query_points.to(device=encoded.anchors.device, dtype=encoded.anchors.dtype)
         query = torch.cat([encoded.normalize(query[:, :3]), query[:, 3:9]], dim=1)
         return self.decoder(encoded.anchors, encoded.features, query)
 
