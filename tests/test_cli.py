@@ -151,6 +151,8 @@ def test_demo_runs_the_whole_journey_and_resumes(tmp_path):
     trade = json.loads((out / "tradeoff" / "tradeoff.json").read_text())
     assert set(trade["models"]) == set(methods)
     assert (out / "scaling" / "scaling.csv").is_file() and (out / "scaling" / "scaling.png").is_file()
+    stress = json.loads((out / "stress" / "stress.json").read_text())
+    assert stress["profile"] == "quick" and f"{stress['passed']} of {stress['checks']} checks passed" in r.stdout
     index = out / "site" / "index.html"
     assert f"leaderboard page: {index}" in r.stdout
     page = read_embedded_data(index.read_text())
@@ -161,3 +163,4 @@ def test_demo_runs_the_whole_journey_and_resumes(tmp_path):
     assert again.stdout == r.stdout  # resumed: nothing redone, the same tables from the files on disk
     assert all(s.status == "skipped" for s in RunLog.load(data / "run.json").runs[-1].scenes.values())
     assert "already scored" in again.stderr and "tradeoff: already done" in again.stderr
+    assert "stress: already done" in again.stderr

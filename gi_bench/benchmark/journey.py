@@ -7,6 +7,8 @@
     DIR/tradeoff/                gi-bench tradeoff: path tracing at 1, 2, 4, ... spp against the models
     DIR/scaling/                 gi-bench scaling: peak memory and time against scene size (LTE against the
                                  RenderFormer baseline's two attention kernels), a small CPU sweep
+    DIR/stress/                  gi-bench stress --profile quick: references, the shipped models and the metrics at
+                                 the edges (light over 10 decades, far-away scenes, degenerate geometry, ...)
     DIR/site/index.html          gi-bench leaderboard over all of the above
 
 Each step is skipped when its output is complete (a rerun after an interruption goes on from there);
@@ -36,6 +38,7 @@ class DemoReport:
     results_table: str
     tradeoff_table: str
     scaling_table: str
+    stress_line: str
     site: Path
     notes: list[str] = field(default_factory=list)
 
@@ -43,7 +46,8 @@ class DemoReport:
         parts = ["== dataset (gi-bench generate --preset tiny) ==", self.dataset_table, "",
                  f"== scores on the {DEMO_SPLIT} split (gi-bench evaluate + score) ==", self.results_table, "",
                  "== run time against error (gi-bench tradeoff) ==", self.tradeoff_table, "",
-                 "== memory scaling (gi-bench scaling) ==", self.scaling_table, ""]
+                 "== memory scaling (gi-bench scaling) ==", self.scaling_table, "",
+                 "== numerical stability (gi-bench stress --profile quick) ==", self.stress_line, ""]
         parts += [f"note: {n}" for n in self.notes]
         parts.append(f"leaderboard page: {self.site / 'index.html'} (open it in a browser; no server needed)")
         return "\n".join(parts)
@@ -82,7 +86,7 @@ def run_demo(out: str | Path, workers: int = 1, overwrite: bool = False, executo
     if out.exists() and not out.is_dir():
         raise UsageError(f"--out {str(out)!r} is an existing file; choose a folder for the demo")
     data = out / "dataset"
-    _say(f"1/5 dataset: generating the tiny preset into {str(data)!r} (resumes)")
+    _say(f"1/6 dataset: generating the tiny preset into {str(data)!r} (resumes)")
     gen = generate_dataset(GenerateConfig(out=data, preset="tiny", seed=0, workers=workers, overwrite=overwrite,
                                           executor=executor, dask_address=dask_address))
 
@@ -101,9 +105,9 @@ def run_demo(out: str | Path, workers: int = 1, overwrite: bool = False, executo
         sub = out / "submissions" / name
         done = (sub / "submission.json").is_file() and (sub / "results.json").is_file()
         if done and not overwrite:
-            _say(f"2/5 evaluate [{k}/{len(models)}] {name}: already scored in {str(sub)!r}")
+            _say(f"2/6 evaluate [{k}/{len(models)}] {name}: already scored in {str(sub)!r}")
         else:
-            _say(f"2/5 evaluate [{k}/{len(models)}] {name} on the {DEMO_SPLIT} split (a fresh process, so that its "
+            _say(f"2/6 evaluate [{k}/{len(models)}] {name} on the {DEMO_SPLIT} split (a fresh process, so that its "
                  "peak memory is its own)")
             _evaluate_in_subprocess(model, data, sub, name, overwrite=overwrite or (sub / "submission.json").exists())
         results.append(sub / "results.json")
@@ -111,24 +115,38 @@ def run_demo(out: str | Path, workers: int = 1, overwrite: bool = False, executo
 
     trade_dir = out / "tradeoff"
     if (trade_dir / "tradeoff.json").is_file() and not overwrite:
-        _say("3/5 tradeoff: already done")
+        _say("3/6 tradeoff: already done")
         summary = json.loads((trade_dir / "tradeoff.json").read_text())
         tradeoff_table = format_table(summary)
     else:
-        _say("3/5 tradeoff: path tracing at 1, 2, 4, ... spp against each model's inference")
+        _say("3/6 tradeoff: path tracing at 1, 2, 4, ... spp against each model's inference")
         report = run_tradeoff(TradeoffConfig(data=data, out=trade_dir, split=DEMO_SPLIT,
                                              submissions=tuple(r.parent for r in results), overwrite=True))
         tradeoff_table = report.table
 
     scale_dir = out / "scaling"
-    _say("4/5 scaling: peak memory and time against scene size (each point a fresh process; resumes)")
+    _say("4/6 scaling: peak memory and time against scene size (each point a fresh process; resumes)")
     scaling = run_scaling(ScalingConfig(out=str(scale_dir), models=("lte", "renderformer"),
                                         primitives=DEMO_SCALING_PRIMITIVES, queries=DEMO_SCALING_QUERIES, repeats=1,
                                         overwrite=overwrite))
-    _say("5/5 leaderboard")
-    site = build_leaderboard(results, out / "site", tradeoff=trade_dir, scaling=scale_dir, overwrite=True)
+    stress_dir = out / "stress"
+    if (stress_dir / "stress.json").is_file() and not overwrite:
+        _say("5/6 stress: already done")
+        stress_doc = json.loads((stress_dir / "stress.json").read_text())
+        passed, total = stress_doc["passed"], stress_doc["checks"]
+    else:
+        from gi_bench.benchmark.stress import StressConfig, default_models, run_stress
+
+        _say("5/6 stress: the quick profile of the numerical-stability suite")
+        stressed = run_stress(StressConfig(out=stress_dir, models=tuple(default_models()), profile="quick",
+                                           overwrite=True))
+        passed, total = len(stressed.checks) - len(stressed.failed), len(stressed.checks)
+    stress_line = f"{passed} of {total} checks passed (report {stress_dir / 'stress.md'})"
+    _say("6/6 leaderboard")
+    site = build_leaderboard(results, out / "site", tradeoff=trade_dir, scaling=scale_dir, overwrite=True,
+                             stress=stress_dir)
     return DemoReport(out=out, dataset_table=gen.table(), results_table=results_table(docs),
-                      tradeoff_table=tradeoff_table, scaling_table=scaling.table(), site=site.out,
-                      notes=notes)
+                      tradeoff_table=tradeoff_table, scaling_table=scaling.table(), stress_line=stress_line,
+                      site=site.out, notes=notes)
 
 

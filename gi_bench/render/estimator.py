@@ -97,6 +97,11 @@ defaults (2 %, 32..4096 spp) the relative bias is −0.14 % ± 0.05 % (≈ 0.07 
 z-scores have mean −0.1, std 1.03, 95 % within 2σ; fixed spp shows no bias. Lower targets
 shrink it proportionally.
 
+Far from the origin: ``mi_scene`` may be the `MitsubaScene` of ``to_mitsuba(scene,
+centre=True)``; the points (world coordinates) are then moved into its scene-centred frame in
+float64 before they become float32, so a scene 1e4 m away is traced like one at the origin
+(the ray offsets of Mitsuba grow with |p|: see gi_bench/render/mitsuba_scene.py).
+
 One launch traces at most ``batch_lanes`` lanes (points are split, and a point's samples too
 when one round needs more than ``batch_lanes``), which bounds memory.
 """
@@ -392,6 +397,9 @@ def estimate_irradiance(mi_scene, points: np.ndarray, normals: np.ndarray, *, ta
                         stop_on: str = "luminance") -> IrradianceEstimate:
     """Irradiance at query points (positions [M,3], normals [M,3]) of a loaded Mitsuba scene.
 
+    mi_scene: an ``mi.Scene``, or a `MitsubaScene` from `to_mitsuba` (its ``origin`` is
+        subtracted from the points: a scene-centred conversion, see the module docstring).
+
     Samples each valid point until its relative standard error (``stop_on``) is at most
     ``target_rel_error`` or ``max_spp`` samples were spent (``min_spp = max_spp``: fixed
     spp). See the module docstring for the estimators, the probe check and the schedule.
@@ -419,6 +427,11 @@ def estimate_irradiance(mi_scene, points: np.ndarray, normals: np.ndarray, *, ta
         if value not in allowed:
             raise ValueError(f"{name} must be one of {', '.join(map(repr, allowed))}, got {value!r}")
     p, n = _check_inputs(points, normals)
+    from gi_bench.render.mitsuba_scene import MitsubaScene
+
+    if isinstance(mi_scene, MitsubaScene):
+        p = mi_scene.to_local(p)
+        mi_scene = mi_scene.mi_scene
     m = len(p)
     tracer = _Tracer(mi_scene)
 

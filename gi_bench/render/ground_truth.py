@@ -60,11 +60,14 @@ def _relative_error(irradiance: np.ndarray, stderr: np.ndarray) -> np.ndarray:
 def query_ground_truth(scene: Scene, queries: np.ndarray, settings: ReferenceSettings) -> QueryGroundTruth:
     """Reference irradiance at query points ([M, 9] or at least [M, 6]: position, normal)."""
     from gi_bench.render.estimator import REJECT_REASONS, estimate_irradiance
-    from gi_bench.render.mitsuba_scene import to_mitsuba
+    from gi_bench.render.mitsuba_scene import FAR_FROM_ORIGIN, _reach, to_mitsuba
 
-    converted = to_mitsuba(scene, allow_dark=settings.allow_dark)
+    # Far from the origin Mitsuba's ray offsets grow with |p| and bias the references (stress axis
+    # units_and_offset): render such a scene in a scene-centred frame. Near the origin nothing changes.
+    far = _reach(scene) > FAR_FROM_ORIGIN
+    converted = to_mitsuba(scene, allow_dark=settings.allow_dark, centre=far)
     q = np.asarray(queries, np.float32)
-    est = estimate_irradiance(converted.mi_scene, q[:, :3], q[:, 3:6], target_rel_error=settings.target_rel_error,
+    est = estimate_irradiance(converted, q[:, :3], q[:, 3:6], target_rel_error=settings.target_rel_error,
                               min_spp=settings.min_spp, max_spp=settings.max_spp, seed=settings.seed)
     keep = np.asarray(est.valid, bool)
     # a point whose estimate is exactly zero may look into empty space (a flipped face, an exterior face):
@@ -74,7 +77,7 @@ def query_ground_truth(scene: Scene, queries: np.ndarray, settings: ReferenceSet
     if zero.any():
         from gi_bench.render.void import faces_void
 
-        open_[zero] = faces_void(converted.mi_scene, q[zero, :3], q[zero, 3:6])
+        open_[zero] = faces_void(converted.mi_scene, converted.to_local(q[zero, :3]), q[zero, 3:6])
     keep &= ~open_
     irr, err = est.irradiance[keep], est.stderr[keep]
     spp = est.spp[keep].astype(np.uint32)

@@ -45,6 +45,18 @@ Degenerate input: faces with an out-of-range vertex index or a non-finite vertex
 with a warning naming the mesh; faces of area < `MIN_FACE_AREA` (1e-12 m², computed in float64)
 are dropped with a per-mesh count. A scene with nothing that emits raises `UsageError` unless
 ``allow_dark=True``.
+
+Far from the origin (regression: stress axis ``units_and_offset``, "scene far from the
+origin"): Mitsuba offsets every spawned ray by ``(1 + max|p|) · 8.9e-5`` along the normal, so
+at 1e4 m a ray starts ~0.9 m off its surface and skips whatever is nearer (measured on the tiny
+preset's scene 0 moved by (1e4, 1e4, 5e3) m: 12 % of the queries off by > 4 σ, mean +13 %).
+``to_mitsuba(scene, centre=True)`` renders in a scene-centred frame instead: every vertex is
+translated by −`MitsubaScene.origin` (the bounds' centre rounded to whole metres, subtracted in
+float64), and `estimate_irradiance` given the `MitsubaScene` (not its ``mi_scene``) moves the
+query points the same way (`MitsubaScene.to_local`). The default stays ``centre=False`` (world
+frame), because callers that pass ``converted.mi_scene`` with world coordinates (their own camera
+rays too) would otherwise miss the geometry; such a conversion of a scene farther than
+`FAR_FROM_ORIGIN` from the origin warns with the fix.
 """
 
 from __future__ import annotations
@@ -62,6 +74,7 @@ from gi_bench.render.backend import BackendInfo, load_mitsuba
 from gi_bench.scene import Light, Material, Mesh, Scene
 
 MIN_FACE_AREA = 1e-12  # m²; smaller faces are dropped as degenerate
+FAR_FROM_ORIGIN = 1e3  # m; a world-frame conversion of a scene reaching farther warns (module docstring)
 FACE_COLOR = "face_color"
 FACE_ROUGHNESS = "face_roughness"
 FACE_METALLIC = "face_metallic"
@@ -110,6 +123,8 @@ class MitsubaScene:
     stats: counts (``shapes``, ``bsdfs``, ``emitters``, ``triangles_in``, ``triangles``,
         ``triangles_dropped`` and its split by reason), ``warnings`` and ``backend``
         (`BackendInfo.to_dict()`). No timings: those are in `convert_seconds`.
+    origin: [3] float64 world position of the Mitsuba frame's origin (zeros unless converted
+        with ``centre=True``): Mitsuba coordinates are world coordinates − origin.
     """
 
     mi_scene: Any
@@ -119,6 +134,11 @@ class MitsubaScene:
     backend: BackendInfo
     convert_seconds: float = 0.0
     _shape_ids: list[int] = field(default_factory=list, repr=False)
+    origin: np.ndarray = field(default_factory=lambda: np.zeros(3))
+
+    def to_local(self, points: np.ndarray) -> np.ndarray:
+        """World positions [..., 3] -> float64 positions in the Mitsuba scene's frame."""
+        return np.asarray(points, np.float64) - self.origin
 
     def group_index(self, si: Any) -> Any:
         """``mi.Int32`` index into `groups` of the shape each surface interaction hit (-1: none)."""
@@ -376,18 +396,53 @@ def _light_to_world(mi: Any, light: Light, log: list[str]) -> Any:
 # --- conversion --------------------------------------------------------------------------------
 
 
-def to_mitsuba(scene: Scene, allow_dark: bool = False, vertex_normals: bool = False) -> MitsubaScene:
+def scene_origin(scene: Scene) -> np.ndarray:
+    """[3] float64: the centre of the finite mesh vertices and light positions, rounded to whole metres."""
+    pts = [m.vertices for m in scene.meshes if len(m.vertices)]
+    pts += [lt.position[None] for lt in scene.lights if lt.kind != "distant"]
+    if not pts:
+        return np.zeros(3)
+    allp = np.concatenate([np.asarray(p, np.float64) for p in pts])
+    allp = allp[np.isfinite(allp).all(axis=1)]
+    if not len(allp):
+        return np.zeros(3)
+    return np.round(0.5 * (allp.min(axis=0) + allp.max(axis=0))) + 0.0  # + 0.0: no negative zeros
+
+
+def _reach(scene: Scene) -> float:
+    """Largest finite |coordinate| of the mesh vertices and light positions (m)."""
+    reach = 0.0
+    for m in scene.meshes:
+        v = np.abs(m.vertices)
+        v = v[np.isfinite(v)]
+        if v.size:
+            reach = max(reach, float(v.max()))
+    for lt in scene.lights:
+        if lt.kind != "distant" and np.isfinite(lt.position).all():
+            reach = max(reach, float(np.abs(lt.position).max()))
+    return reach
+
+
+def to_mitsuba(scene: Scene, allow_dark: bool = False, vertex_normals: bool = False,
+               centre: bool = False) -> MitsubaScene:
     """Build the Mitsuba scene of `scene` in memory (grouping and rules: module docstring).
 
     allow_dark: accept a scene with no emitter (otherwise `UsageError`).
     vertex_normals: pass `Mesh.normals` as Mitsuba vertex normals (smooth shading) instead of
         shading with the geometric face normals.
+    centre: render in a scene-centred frame (`MitsubaScene.origin`, see "Far from the origin"
+        in the module docstring); pass the returned `MitsubaScene` itself to `estimate_irradiance`.
     Warnings (also issued as `ConversionWarning`) are listed in ``stats["warnings"]``.
     """
     start = time.perf_counter()
     mi, dr, info = load_mitsuba()
     log: list[str] = []
     counts = {"bad_index": 0, "nonfinite": 0, "degenerate": 0}
+    origin = scene_origin(scene) if centre else np.zeros(3)
+    shift = bool(origin.any())
+    if not centre and (reach := _reach(scene)) > FAR_FROM_ORIGIN:
+        _warn(log, f"the scene reaches {reach:.3g} m from the origin, where Mitsuba's ray offsets "
+                   f"(~{reach * 8.9e-5:.2g} m) bias the references; convert with centre=True")
 
     diffuse: list[_CleanMesh] = []
     glossy: list[_CleanMesh] = []
@@ -425,6 +480,8 @@ def to_mitsuba(scene: Scene, allow_dark: bool = False, vertex_normals: bool = Fa
     def add_merged(name: str, kind: GroupKind, parts: list[_CleanMesh], is_glossy: bool,
                    emission: tuple[float, float, float] | None) -> None:
         v, f, src_mesh, src_face = _merge(parts)
+        if shift:
+            v = v.astype(np.float64) - origin
         attrs = _face_values(parts, log, glossy=is_glossy)
         normals = _merged_normals(parts, log) if vertex_normals else None
         emitter = None if emission is None else mi.load_dict({"type": "area", "radiance": _rgb(emission)})
@@ -470,6 +527,8 @@ def to_mitsuba(scene: Scene, allow_dark: bool = False, vertex_normals: bool = Fa
         name = f"light_{index}_{_safe_id(light.name)}"
         _light_to_world(mi, light, log)  # warns about non-rigid transforms
         vertices, faces = light_mesh(light)
+        if shift:
+            vertices = vertices - origin
         emitter = None
         if float(radiance.max()) > 0.0:
             emitter = mi.load_dict({"type": "area", "radiance": _rgb(radiance)})
@@ -508,9 +567,10 @@ def to_mitsuba(scene: Scene, allow_dark: bool = False, vertex_normals: bool = Fa
         "triangles_dropped_nonfinite": counts["nonfinite"],
         "triangles_dropped_bad_index": counts["bad_index"],
         "vertex_normals": bool(vertex_normals),
+        "origin": [float(x) for x in origin],
         "warnings": log,
         "backend": info.to_dict(),
     }
     shape_ids = [int(dr.reinterpret_array(mi.UInt32, mi.ShapePtr(g.shape))[0]) for g in groups]
     return MitsubaScene(mi_scene=mi_scene, groups=groups, distant=distant, stats=stats, backend=info,
-                        convert_seconds=time.perf_counter() - start, _shape_ids=shape_ids)
+                        convert_seconds=time.perf_counter() - start, _shape_ids=shape_ids, origin=origin)

@@ -99,11 +99,7 @@ def _axes() -> dict[str, Axis]:
 
     axes: dict[str, Axis] = {}
     for name in AXIS_MODULES:
-        try:  # TEMP-DEV: modules still being written
-            module = importlib.import_module(f"gi_bench.benchmark.stress.{name}")
-        except ModuleNotFoundError:
-            continue
-        axes.update(module.AXES)
+        axes.update(importlib.import_module(f"gi_bench.benchmark.stress.{name}").AXES)
     return axes
 
 
