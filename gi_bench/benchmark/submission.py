@@ -205,6 +205,11 @@ def _dataset_checks(sub: Any, data_dir: Path, problems: list[Problem]) -> _Datas
     except UsageError as exc:
         problems.append(Problem("unreadable", _short(f"dataset manifest: {exc}")))
         return _DatasetView()
+    except (RecursionError, ValueError) as exc:  # nested too deeply, or an integer too long to parse
+        problems.append(Problem("unreadable", _short(f"dataset manifest {str(layout.manifest_path)!r} is not a "
+                                                     f"gi-bench manifest ({type(exc).__name__}: {exc}); "
+                                                     "regenerate the dataset with gi-bench generate")))
+        return _DatasetView()
     if not isinstance(manifest.splits, dict):
         problems.append(Problem("unreadable", f"{str(layout.manifest_path)!r} has no splits object; "
                                               "regenerate the dataset with gi-bench generate"))
@@ -241,13 +246,20 @@ def _dataset_checks(sub: Any, data_dir: Path, problems: list[Problem]) -> _Datas
         return _DatasetView()
     scenes = [str(s) for s in scenes]
     query_ids: dict[str, np.ndarray] | None = {}
+    import pyarrow as pa
+    import pyarrow.compute as pc
     import pyarrow.parquet as pq
 
     for sid in scenes:
         path = layout.scene_file(sid, QUERIES_NAME)
         try:
-            table = pq.read_table(path, columns=[QUERY_ID_COLUMN])
-            qid = table.column(QUERY_ID_COLUMN).to_numpy().astype(np.uint64)
+            column = pq.read_table(path, columns=[QUERY_ID_COLUMN]).column(QUERY_ID_COLUMN)
+            if not pa.types.is_integer(column.type):
+                raise TypeError(f"query_id is {column.type}, not uint32")
+            if column.null_count:
+                raise ValueError(f"{column.null_count} null query_id value(s)")
+            # a safe cast: ids outside uint32 (or fractional) must not wrap into the 64-bit row keys
+            qid = pc.cast(column, pa.uint32(), safe=True).to_numpy().astype(np.uint64)
         except Exception as exc:  # noqa: BLE001 - any failure to read is one named problem
             problems.append(Problem("unreadable", _short(f"dataset queries file {str(path)!r} cannot be read "
                                                          f"({type(exc).__name__}: {exc}); row checks skipped; "
@@ -303,7 +315,11 @@ def _read_predictions(path: Path, problems: list[Problem]):
                                                      f"file ({type(exc).__name__}: {exc}); write it again "
                                                      "(see leaderboard_schema/predictions.md)")))
         return None, None
-    present = [c for c in PREDICTION_COLUMNS if c in schema.names]
+    repeated = [c for c in PREDICTION_COLUMNS if schema.names.count(c) > 1]
+    for c in repeated:  # an ambiguous column cannot be read by name: not checked further
+        problems.append(Problem("dtype", f"predictions column {c!r} appears {schema.names.count(c)} times; "
+                                         "write each column once"))
+    present = [c for c in PREDICTION_COLUMNS if c in schema.names and c not in repeated]
     missing = [c for c in PREDICTION_COLUMNS if c not in schema.names]
     for c in missing:
         problems.append(Problem("missing_column", f"predictions file lacks column {c!r} (has: "
@@ -497,9 +513,14 @@ def validate_submission(sub_dir: str | os.PathLike, data_dir: str | os.PathLike 
     elif notes is not None:
         notes.append(SKIPPED_WITHOUT_DATA)
 
-    if not pred_path.is_file():
-        problems.append(Problem("unreadable", f"predictions file {str(pred_path)!r} does not exist; write it "
-                                              f"next to {SUBMISSION_NAME} under the name predictions.file gives"))
+    try:
+        is_file, why = pred_path.is_file(), "does not exist"
+    except OSError as exc:  # e.g. a name longer than the file system allows
+        is_file, why = False, f"cannot be opened ({exc.strerror or type(exc).__name__})"
+    if not is_file:
+        problems.append(Problem("unreadable", _short(f"predictions file {str(pred_path)!r} {why}; write it "
+                                                     f"next to {SUBMISSION_NAME} under the name predictions.file "
+                                                     "gives")))
         _timing_checks(sub, dataset.scenes, problems)
         return problems
 

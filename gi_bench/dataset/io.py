@@ -126,10 +126,14 @@ def _read_table(path: str | os.PathLike, columns: tuple[str, ...], dtypes: dict[
         raise UsageError(f"{what} file {str(path)!r} does not exist; check the path or regenerate the dataset")
     try:
         schema = pq.read_schema(path)
-    except (pa.ArrowException, OSError) as exc:
+    except (pa.ArrowException, OSError, ValueError) as exc:  # ValueError: e.g. a column name that is not UTF-8
         raise UsageError(
-            f"{str(path)!r} is not a readable Parquet file ({exc}); regenerate it with gi-bench generate"
+            f"{str(path)!r} is not a readable Parquet file ({_one_line(exc)}); regenerate it with gi-bench generate"
         ) from None
+    repeated = [f"{c} appears {schema.names.count(c)} times" for c in columns if schema.names.count(c) > 1]
+    if repeated:
+        raise UsageError(f"{str(path)!r} has {what} column(s) written more than once ({'; '.join(repeated)}); "
+                         "write each column once")
     missing = [c for c in columns if c not in schema.names]
     if missing:
         raise UsageError(
@@ -146,8 +150,15 @@ def _read_table(path: str | os.PathLike, columns: tuple[str, ...], dtypes: dict[
                          "write them with the dtypes of the data contract")
     try:
         return pq.read_table(path, columns=list(columns))
-    except (pa.ArrowException, OSError) as exc:
-        raise UsageError(f"{str(path)!r} cannot be read ({exc}); regenerate it with gi-bench generate") from None
+    except (pa.ArrowException, OSError, ValueError) as exc:
+        raise UsageError(f"{str(path)!r} cannot be read ({_one_line(exc)}); regenerate it with gi-bench generate"
+                         ) from None
+
+
+def _one_line(exc: Exception) -> str:
+    """An exception's message on one line (Arrow's messages can span several), at most 300 characters."""
+    text = " ".join(str(exc).split()) or type(exc).__name__
+    return text if len(text) <= 300 else text[:297] + "..."
 
 
 def _columns_to_array(table: pa.Table, columns: tuple[str, ...], path, what: str) -> np.ndarray:
@@ -254,7 +265,16 @@ def read_ground_truth(path: str | os.PathLike) -> dict[str, np.ndarray]:
     """{"query_id": [m] uint32, "irradiance": [m, 3], "stderr": [m, 3] float32, "spp": [m] uint32}."""
     dtypes = {"query_id": pa.uint32(), "spp": pa.uint32(), **{c: pa.float32() for c in _GT_FLOATS}}
     table = _read_table(path, GROUND_TRUTH_COLUMNS, dtypes, "ground truth")
+    for c in ("query_id", "spp"):
+        if table.column(c).null_count:
+            raise UsageError(f"{str(path)!r} has {table.column(c).null_count} null value(s) in ground truth "
+                             f"column {c}; write every value")
     values = _columns_to_array(table, _GT_FLOATS, path, "ground truth")
+    bad = ~(np.isfinite(values) & (values >= 0))
+    if bad.any():  # what write_ground_truth refuses to write is refused on reading too
+        k = int(np.nonzero(bad.any(axis=0))[0][0])
+        raise UsageError(f"{str(path)!r}: {_GT_FLOATS[k]} has {int(bad[:, k].sum())} non-finite or negative "
+                         "value(s); ground truth is finite and >= 0 (render the scene's references again)")
     query_id = table.column("query_id").to_numpy().astype(np.uint32, copy=False)
     if len(np.unique(query_id)) != len(query_id):
         raise UsageError(f"{str(path)!r} has duplicate query_id values; query ids must be unique per scene")

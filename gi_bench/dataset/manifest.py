@@ -70,6 +70,9 @@ def _load_object(text: str, what: str, source: str) -> dict:
         data = json.loads(text)
     except json.JSONDecodeError as exc:
         raise UsageError(f"{source} is not valid JSON ({exc}); regenerate the {what}") from None
+    except (ValueError, RecursionError) as exc:  # an integer too long to parse, nesting too deep
+        raise UsageError(f"{source} is not a readable {what} ({type(exc).__name__}: {str(exc)[:120]}); "
+                         f"regenerate the {what}") from None
     if not isinstance(data, dict):
         raise UsageError(f"{source} is not a {what} (not a JSON object); regenerate it")
     return data

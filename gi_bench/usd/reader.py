@@ -97,11 +97,19 @@ def read_usd(path: str | Path) -> Scene:
     """
     path = Path(path)
     stage = open_stage(path)
+    reader = _Reader(stage, path)
     try:
-        return _Reader(stage, path).read()
+        return reader.read()
     except Tf.ErrorException as exc:
         raise UsageError(f"cannot read {path}: the file is corrupt ({_tf_summary(exc)}); "
                          "re-export or re-download it") from exc
+    except (TypeError, ValueError, LookupError, ArithmeticError) as exc:
+        # an attribute authored with the wrong type or shape (a string where the schema has floats,
+        # an unregistered value type, ...): one line naming the prim instead of a traceback
+        msg = " ".join(str(exc).split())[:200] or "no message"
+        raise UsageError(f"cannot read {path}: prim {reader.current_prim} has a value of the wrong type or shape "
+                         f"({type(exc).__name__}: {msg}); author it with its schema's type or re-export the "
+                         "file") from exc
 
 
 def open_stage(path: str | Path) -> Usd.Stage:
@@ -130,7 +138,10 @@ def open_stage(path: str | Path) -> Usd.Stage:
 
 def _tf_summary(exc: Exception) -> str:
     """The first OpenUSD error message of a Tf.ErrorException, shortened to one line."""
-    text = str(exc)
+    try:
+        text = str(exc)
+    except UnicodeDecodeError:  # the message quotes bytes of the file that are not UTF-8
+        return "an error message that is not UTF-8 (the file holds invalid bytes)"
     found = re.findall(r" : '(.*?)'\s*$", text, flags=re.MULTILINE)
     msg = found[0] if found else text.strip().splitlines()[0] if text.strip() else "unknown error"
     msg = " ".join(msg.split())
@@ -484,6 +495,7 @@ class _Reader:
         self.camera_names: set[str] = set()
         self.mesh_sources: dict[str, str] = {}
         self.default_material: str | None = None
+        self.current_prim = "/"  # the prim being read, named in errors
         self._next_suffix: dict[int, dict[str, int]] = {}
 
     # -- warnings and names --
@@ -545,6 +557,7 @@ class _Reader:
         predicate = Usd.TraverseInstanceProxies(Usd.PrimDefaultPredicate)
         it = iter(Usd.PrimRange.Stage(stage, predicate))
         for prim in it:
+            self.current_prim = str(prim.GetPath())
             if self._skip_subtree(prim):
                 it.PruneChildren()
                 continue
@@ -562,6 +575,7 @@ class _Reader:
             elif prim.IsA(UsdGeom.Camera) and not self.ours:
                 self._read_camera(prim)
 
+        self.current_prim = "/"
         if self.ours:
             self._restore_ours(scene_json)
         else:
@@ -656,7 +670,8 @@ class _Reader:
             m = self.xf_cache_early.GetLocalToWorldTransform(prim)
         else:
             m = self.xf_cache.GetLocalToWorldTransform(prim)
-        return self.conversion @ np.array(m, dtype=np.float64).T
+        with np.errstate(over="ignore", invalid="ignore"):  # non-finite xformOps: callers check and skip
+            return self.conversion @ np.array(m, dtype=np.float64).T
 
     # -- primvars --
 
@@ -749,6 +764,9 @@ class _Reader:
             return
 
         xf = self.world(prim)
+        if not np.isfinite(xf).all():
+            self.warn(path, "world transform is not finite (NaN or infinite xformOp values); skipped")
+            return
         a3 = xf[:3, :3]
         identity = np.array_equal(xf, np.eye(4))
         det = float(np.linalg.det(a3))
@@ -758,7 +776,11 @@ class _Reader:
         left = mesh.GetOrientationAttr().Get() == UsdGeom.Tokens.leftHanded
         if left != (det < 0):
             corners = corners[:, [0, 2, 1]]
-        world_points = points if identity else (points.astype(np.float64) @ a3.T + xf[:3, 3]).astype(np.float32)
+        with np.errstate(over="ignore", invalid="ignore"):
+            world_points = points if identity else (points.astype(np.float64) @ a3.T + xf[:3, 3]).astype(np.float32)
+        if not np.isfinite(world_points[fvi[corners]]).all():
+            self.warn(path, "points overflow float32 in metres after the transform and metersPerUnit; skipped")
+            return
 
         ctx = _MeshContext(prim=prim, path=path, counts=counts, fvi=fvi, corners=corners,
                            tri_poly=tri_poly, num_points=len(points))
@@ -874,6 +896,9 @@ class _Reader:
         if values is None or len(values) == 0:
             return None, None
         values = np.asarray(values, np.float32).reshape(-1, 3)
+        if not np.isfinite(values).all():
+            self.warn(ctx.path, "normals are not finite; computed flat normals instead")
+            return None, None
         expected = ctx.expected_count(interp)
         if expected is None or len(values) < expected:
             self.warn(ctx.path, f"{len(values)} normals for {interp} interpolation (needs {expected}); "
@@ -1185,6 +1210,8 @@ class _Reader:
 
     def _rigid(self, xf: np.ndarray, path: str, what: str) -> tuple[np.ndarray, np.ndarray] | None:
         """(rigid [4, 4] transform, per-local-axis scale [3]) of a world transform; None if singular."""
+        if not np.isfinite(xf).all():
+            return None
         a3 = xf[:3, :3]
         scales = np.linalg.norm(a3, axis=0)
         out = np.eye(4)
@@ -1234,7 +1261,7 @@ class _Reader:
 
         rigid = self._rigid(self.world(prim), path, f"sizes use the {kind} light's local axis scales")
         if rigid is None:
-            self.warn(path, "world transform is singular (zero scale); light skipped")
+            self.warn(path, "world transform is singular (zero scale) or not finite; light skipped")
             return
         transform, scales = rigid
         width = height = 1.0
@@ -1274,6 +1301,9 @@ class _Reader:
             self.warn(path, "orthographic camera is not supported; skipped")
             return
         xf = self.world(prim)
+        if not np.isfinite(xf).all():
+            self.warn(path, "world transform is not finite; camera skipped")
+            return
         pos = xf[:3, 3]
         forward = _normalize(xf[:3, :3] @ np.array([0.0, 0.0, -1.0]))
         up = _normalize(xf[:3, :3] @ np.array([0.0, 1.0, 0.0]))
@@ -1281,7 +1311,8 @@ class _Reader:
         vap = float(cam.GetVerticalApertureAttr().Get(self.time))
         fov = math.degrees(2.0 * math.atan(0.5 * vap / focal)) if focal > 0 else 60.0
         dist = cam.GetFocusDistanceAttr().Get(self.time)
-        dist = float(dist) * float(np.linalg.norm(xf[:3, 2])) if dist and dist > 0 else 1.0
+        finite_dist = bool(dist) and math.isfinite(dist) and dist > 0
+        dist = float(dist) * float(np.linalg.norm(xf[:3, 2])) if finite_dist else 1.0
         self.scene.cameras.append(Camera(
             name=self._unique(prim.GetName(), self.camera_names),
             position=tuple(float(x) for x in pos), target=tuple(float(x) for x in pos + dist * forward),

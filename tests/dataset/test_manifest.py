@@ -124,3 +124,14 @@ def test_run_log_round_trip_and_scene_times():
     assert again.scene_times() == {"train_0000000": 0.5, "train_0000001": 0.9}
     again.runs[0].status = "weird"
     assert len(again.validate()) == 1
+
+
+@pytest.mark.parametrize("text", ["[" * 100000 + "]" * 100000, '{"format_version": ' + "9" * 5000 + "}"])
+def test_regression_a_deeply_nested_or_huge_integer_manifest_is_a_usage_error(tmp_path, text):
+    from gi_bench.dataset.manifest import Manifest
+    from gi_bench.errors import UsageError
+
+    path = tmp_path / "manifest.json"
+    path.write_text(text)
+    with pytest.raises(UsageError, match="manifest"):
+        Manifest.load(path)

@@ -4,8 +4,8 @@ The three axes run in the quick profile and must give well-formed checks that pa
 finding documented in the module that cannot be fixed here: Mitsuba's infinite-variance Russian
 roulette at albedo 0.99 (a known limitation), which must fail with a note naming the cause. The other
 finding — the production reference (`query_ground_truth`) of a scene 1e4 m from the origin was biased
-by Mitsuba's ray offsets — is fixed (a scene-centred frame for far scenes) and must now pass. The closed forms are checked
-against quadrature, and a deliberately wrong analytic value must fail a check.
+by Mitsuba's ray offsets — is fixed (a scene-centred frame for far scenes) and must now pass. The closed
+forms are checked against quadrature, and a deliberately wrong analytic value must fail a check.
 """
 
 from __future__ import annotations
