@@ -836,8 +836,11 @@ def build_leaderboard(results: list[Path], out: Path, tradeoff: Path | None = No
     tmp = make_temp_dir(out.parent, "leaderboard")
     try:
         report = _write_site(tmp, out, entries, tradeoff, scaling, __version__, stress)
+        if replace and _swap_in(tmp, out):  # atomic: the old site or the new one is in place at every moment
+            discard(tmp)  # now the old site
+            return report
         aside = None
-        if replace:
+        if replace:  # no atomic exchange here: two renames, with a short window without a site
             aside = out.with_name(f".trash-{out.name}-{new_token()}")
             os.rename(out, aside)
         try:
@@ -908,6 +911,16 @@ def _stress_html(info: dict | None) -> str:
     parts.append(_notes_html(info["notes"]))
     parts.append("</section>")
     return "".join(parts)
+
+
+def _swap_in(tmp: Path, out: Path) -> bool:
+    from gi_bench.dataset.atomic import exchange_dirs, fsync_dir, fsync_file
+
+    for p in sorted(tmp.rglob("*")):
+        if p.is_file():
+            fsync_file(p)
+    fsync_dir(tmp)
+    return exchange_dirs(tmp, out)
 
 
 def _write_site(site: Path, out: Path, entries: list[_Entry], tradeoff: Path | None, scaling: Path | None,

@@ -19,8 +19,10 @@ split:
 results.json follows ``leaderboard_schema/results.schema.json``; values are numbers, ``"inf"``/
 ``"-inf"`` for infinite ones and ``null`` where a scene cannot have the metric. With ``images``,
 PNGs of the tone-mapped reference, the prediction and a relative-error map of every view are written
-to ``<results stem>_images/`` beside results.json (for the leaderboard's drill-down). Everything is
-written atomically (results.json last).
+to a folder ``<results stem>_images-<token>/`` beside results.json (for the leaderboard's drill-down),
+a new one per scoring: it is complete before results.json (written atomically) names it, and the
+folders of earlier scorings are removed only after, so a crash at any moment leaves a results.json whose
+images are its own.
 """
 
 from __future__ import annotations
@@ -244,7 +246,9 @@ def score_submission(config: ScoreConfig) -> ScoreReport:
 
     query_inputs, view_scores, view_floor_scores, absent, images = {}, {}, {}, {}, {}
     img_tmp = None
-    images_dir = out.with_name(out.stem + IMAGES_SUFFIX)
+    from gi_bench.dataset.atomic import new_token
+
+    images_dir = out.with_name(f"{out.stem}{IMAGES_SUFFIX}-{new_token()}")
     try:
         if config.images:
             out.parent.mkdir(parents=True, exist_ok=True)
@@ -314,11 +318,12 @@ def score_submission(config: ScoreConfig) -> ScoreReport:
         if bad:
             raise RuntimeError(f"gi-bench built invalid results ({len(bad)} problems, first: {bad[0]})")
         if img_tmp is not None:
-            if images_dir.exists():
-                discard(images_dir)
             commit_dir(img_tmp, images_dir)
             img_tmp = None
         atomic_write_text(out, json.dumps(doc, indent=1) + "\n")
+        for old in out.parent.glob(f"{out.stem}{IMAGES_SUFFIX}*"):  # earlier scorings' images (and orphans)
+            if old.is_dir() and old.name != images_dir.name:
+                discard(old)
     finally:
         if img_tmp is not None:
             discard(img_tmp)

@@ -103,6 +103,35 @@ def commit_dir(tmp: str | os.PathLike, final: str | os.PathLike) -> None:
     fsync_dir(final.parent)
 
 
+_RENAME_EXCHANGE = 2  # linux/fs.h
+
+
+def exchange_dirs(a: str | os.PathLike, b: str | os.PathLike) -> bool:
+    """Swap two existing paths in one atomic step (Linux ``renameat2(RENAME_EXCHANGE)``, kernel >= 3.15).
+
+    Returns False, changing nothing, where the call is unavailable (another OS, an old kernel or libc, a
+    file system without it); callers then fall back to two renames. Used to replace a folder of content
+    (a leaderboard site) so that a crash leaves either the old or the new one in place, never neither.
+    """
+    import ctypes
+
+    try:
+        libc = ctypes.CDLL(None, use_errno=True)
+        renameat2 = libc.renameat2
+    except (OSError, AttributeError):
+        return False
+    renameat2.argtypes = [ctypes.c_int, ctypes.c_char_p, ctypes.c_int, ctypes.c_char_p, ctypes.c_uint]
+    at_fdcwd = -100
+    rc = renameat2(at_fdcwd, os.fsencode(os.fspath(a)), at_fdcwd, os.fsencode(os.fspath(b)), _RENAME_EXCHANGE)
+    if rc != 0:
+        err = ctypes.get_errno()
+        if err in (errno.ENOSYS, errno.EINVAL, errno.ENOTSUP, errno.EOPNOTSUPP):
+            return False
+        raise OSError(err, os.strerror(err), os.fspath(b))
+    fsync_dir(Path(b).parent)
+    return True
+
+
 def discard(path: str | os.PathLike) -> None:
     """Delete a file or folder tree safely: rename it to a dot-name first, then remove it.
 

@@ -138,5 +138,9 @@ def test_score_writes_images_atomically_and_refuses_to_replace_without_overwrite
     assert len(files) == 3 and all((out.parent / p).is_file() for p in files)
     with pytest.raises(UsageError, match="--overwrite"):
         score_submission(ScoreConfig(FROZEN / "submission", FROZEN / "dataset", out))
+    first = {p.split("/")[0] for p in files}
     score_submission(ScoreConfig(FROZEN / "submission", FROZEN / "dataset", out, overwrite=True))
-    assert sorted(p.name for p in out.parent.iterdir()) == ["results.json", "results_images"]
+    doc = json.loads(out.read_text())
+    folders = {p.split("/")[0] for v in doc["images"].values() for f in v.values() for p in f.values()}
+    assert len(folders) == 1 and folders != first  # a new folder per scoring, named by results.json
+    assert sorted(p.name for p in out.parent.iterdir()) == sorted(["results.json", *folders])

@@ -86,3 +86,18 @@ def test_lock_excludes_another_process(tmp_path):
     with pytest.raises(GiBenchError):
         # flock locks are per open file description: a second open in this process conflicts too
         DirectoryLock(tmp_path / ".lock").acquire()
+
+
+def test_exchange_dirs_swaps_two_folders_in_one_step(tmp_path):
+    from gi_bench.dataset.atomic import exchange_dirs
+
+    (tmp_path / "a").mkdir()
+    (tmp_path / "b").mkdir()
+    (tmp_path / "a" / "old").write_text("1")
+    (tmp_path / "b" / "new").write_text("2")
+    if not exchange_dirs(tmp_path / "b", tmp_path / "a"):
+        import pytest
+
+        pytest.skip("renameat2(RENAME_EXCHANGE) is not available here")
+    assert [p.name for p in (tmp_path / "a").iterdir()] == ["new"]
+    assert [p.name for p in (tmp_path / "b").iterdir()] == ["old"]
