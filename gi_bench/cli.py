@@ -447,11 +447,12 @@ def cmd_score(args: argparse.Namespace) -> int:
 def _add_study_parsers(sub) -> None:
     """The leaderboard, run-time-vs-error and memory-scaling commands (their modules import only the stdlib at the
     top, so adding their parsers keeps start-up fast)."""
-    from gi_bench.benchmark import leaderboard, scaling, tradeoff
+    from gi_bench.benchmark import leaderboard, scaling, stress, tradeoff
 
     leaderboard.add_parser(sub)
     tradeoff.add_parser(sub)
     scaling.add_parser(sub)
+    stress.add_parser(sub)
 
 
 def cmd_validate(args: argparse.Namespace) -> int:
@@ -498,7 +499,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     args.argv = list(sys.argv[1:] if argv is None else argv)  # recorded by `train`
     if args.command is None:
         parser.error("no command given (choose generate, demo, render, publish, inspect, train, export, evaluate, "
-                     "validate, score, leaderboard, tradeoff or scaling)")
+                     "validate, score, leaderboard, tradeoff, scaling or stress)")
     try:
         return args.func(args)
     except GiBenchError as exc:
@@ -512,6 +513,46 @@ def main(argv: Sequence[str] | None = None) -> int:
 
         os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
         return 0
+    except OSError as exc:  # disk full, read-only or forbidden output: one line naming the folder and the fix
+        import errno
+        from pathlib import Path
+
+        text = str(exc)
+        code = exc.errno
+        if code is None:  # pyarrow / PIL errors may carry the reason only in their message
+            code = next((c for c, words in ((errno.ENOSPC, "No space left"), (errno.EDQUOT, "quota exceeded"),
+                                            (errno.EROFS, "Read-only file system"),
+                                            (errno.EACCES, "Permission denied")) if words in text), None)
+        if code not in (errno.ENOSPC, errno.EDQUOT, errno.EROFS, errno.EACCES, errno.EPERM):
+            raise
+        where = exc.filename or getattr(args, "out", None)
+        if where is None:
+            folder = "the output folder"
+        else:
+            path = Path(where).absolute()
+            while path.name.startswith(".") and path.parent != path:  # scratch names: name their folder
+                path = path.parent
+            folder = repr(str(path if path.is_dir() else path.parent))
+        if code in (errno.ENOSPC, errno.EDQUOT):
+            message = (f"no space left on the device holding {folder}; free space there (or choose another --out) "
+                       "and rerun the same command (finished work is kept)")
+        elif code == errno.EROFS:
+            message = (f"{folder} is on a read-only file system; remount it read-write or choose another --out, "
+                       "and rerun the same command")
+        else:
+            message = (f"permission denied writing in {folder}; make it writable or choose another --out, and rerun "
+                       "the same command")
+        print(f"{PROG}: error: {message}", file=sys.stderr)
+        return EXIT_USAGE
+    except RuntimeError as exc:  # a local worker process killed (OOM killer, kill -9): one line, not a traceback
+        from concurrent.futures import BrokenExecutor
+
+        if not isinstance(exc, BrokenExecutor):
+            raise
+        print(f"{PROG}: error: a worker process died before finishing its task (killed, e.g. by the out-of-memory "
+              "killer); rerun the same command to resume (finished work is kept), with fewer --workers if memory "
+              "ran out", file=sys.stderr)
+        return EXIT_USAGE
 
 
 if __name__ == "__main__":

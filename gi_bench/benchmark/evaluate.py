@@ -33,8 +33,10 @@ returns NaN or a wrong shape stops the run with one line naming the scene; nothi
 Resuming: each finished scene is kept in ``SUBMISSION_DIR/.partial/`` (predictions + timings, written
 atomically) with the run's identity (model file sha256, dataset manifest sha256, split, device, chunk
 size). A rerun of the same command resumes after the last finished scene; a different run refuses until
-``--overwrite``. The final files are written atomically, predictions first and submission.json last,
-and ``.partial/`` is removed only after them.
+``--overwrite``. The final files are written atomically, predictions first, then submission.json, then
+results.json, and ``.partial/`` is removed only after all of them (renamed to a ``.trash-`` name first), so a
+run killed at any moment, even after submission.json, is finished by rerunning the same command. Scratch
+(``.tmp-*``, ``.trash-*``) left in SUBMISSION_DIR by a killed run (its process gone) is removed by the next run.
 """
 
 from __future__ import annotations
@@ -56,6 +58,7 @@ from gi_bench.errors import UsageError
 
 BUILTIN_MODELS = ("constant", "oracle")
 PARTIAL_DIR = ".partial"
+IMAGES_PREFIX = "results_images"  # score.py's per-scoring image folders: results_images-<token>
 RUN_STATE_NAME = "run.json"
 DEFAULT_BATCH_QUERIES = 65536
 EVAL_RUN_KIND = "gi-bench-evaluate-partial"
@@ -546,26 +549,32 @@ def _prepare_out(out: Path, identity: dict, overwrite: bool) -> tuple[Path, set[
     """Create/inspect OUT; returns (.partial folder, scene ids already done there)."""
     from gi_bench.benchmark.submission import RESULTS_NAME, SUBMISSION_NAME
     from gi_bench.dataset.atomic import atomic_write_text
+    from gi_bench.dataset.layout import TEMP_PREFIX, TRASH_PREFIX
 
     partial = out / PARTIAL_DIR
+    state_path = partial / RUN_STATE_NAME
     if out.exists() and not out.is_dir():
         raise UsageError(f"--out {str(out)!r} is a file, not a folder; choose a folder for the submission")
     if out.is_dir():
-        ours = {SUBMISSION_NAME, RESULTS_NAME, PARTIAL_DIR, "predictions.parquet", "results_images"}
-        foreign = sorted(p.name for p in out.iterdir() if p.name not in ours and not p.name.startswith(".tmp-"))
+        ours = {SUBMISSION_NAME, RESULTS_NAME, PARTIAL_DIR, "predictions.parquet"}
+        foreign = sorted(p.name for p in out.iterdir()
+                         if p.name not in ours and not p.name.startswith((TEMP_PREFIX, TRASH_PREFIX, IMAGES_PREFIX)))
         if foreign:
             raise UsageError(f"--out {str(out)!r} holds files that gi-bench evaluate did not write "
                              f"({', '.join(foreign[:3])}); choose a new or empty folder (other files are never "
                              "replaced)")
-        if (out / SUBMISSION_NAME).exists() and not overwrite:
+        _remove_dead_scratch(out)
+        # A submission.json beside a kept run state is a run killed after writing it (before scoring or the
+        # clean-up): the same command finishes it.
+        if (out / SUBMISSION_NAME).exists() and not overwrite and not state_path.is_file():
             raise UsageError(f"--out {str(out)!r} already holds a finished submission; pass --overwrite to replace it "
                              "or choose another folder")
         if overwrite:
             for name in (SUBMISSION_NAME, RESULTS_NAME, "predictions.parquet"):
                 (out / name).unlink(missing_ok=True)
-            shutil.rmtree(out / "results_images", ignore_errors=True)
+            for images in out.glob(f"{IMAGES_PREFIX}*"):
+                shutil.rmtree(images, ignore_errors=True)
             shutil.rmtree(partial, ignore_errors=True)
-    state_path = partial / RUN_STATE_NAME
     done: set[str] = set()
     if state_path.is_file():
         try:
@@ -582,6 +591,33 @@ def _prepare_out(out: Path, identity: dict, overwrite: bool) -> tuple[Path, set[
         partial.mkdir(parents=True, exist_ok=True)
         atomic_write_text(state_path, json.dumps(identity, indent=1, sort_keys=True))
     return partial, done
+
+
+def _scratch_owner_alive(name: str) -> bool:
+    """Whether the process that made scratch entry `name` (``...-<pid>-<hex>``, `new_token`) still runs."""
+    parts = name.rsplit("-", 2)
+    if len(parts) != 3 or not parts[1].isdigit():
+        return False  # not a name gi-bench makes: scratch of unknown origin
+    pid = int(parts[1])
+    if pid == os.getpid():
+        return True
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    return True
+
+
+def _remove_dead_scratch(out: Path) -> None:
+    """Remove the ``.tmp-*`` / ``.trash-*`` entries of OUT whose writer has died (a killed run's leftovers)."""
+    from gi_bench.dataset.atomic import discard
+    from gi_bench.dataset.layout import TEMP_PREFIX, TRASH_PREFIX
+
+    for p in out.iterdir():
+        if p.name.startswith((TEMP_PREFIX, TRASH_PREFIX)) and not _scratch_owner_alive(p.name):
+            discard(p)
 
 
 def _save_partial(partial: Path, sid: str, pred: np.ndarray, query_id: np.ndarray, timing: SceneTiming) -> None:
@@ -619,7 +655,7 @@ def run_evaluate(config: EvaluateConfig) -> EvaluateReport:
     import torch
 
     from gi_bench.benchmark.submission import SUBMISSION_NAME, validate_submission, write_predictions
-    from gi_bench.dataset.atomic import atomic_write_text, fsync_dir
+    from gi_bench.dataset.atomic import atomic_write_text, discard, fsync_dir
     from gi_bench.dataset.torch_data import open_split
 
     if config.batch_queries < 1:
@@ -691,8 +727,6 @@ def run_evaluate(config: EvaluateConfig) -> EvaluateReport:
     problems = validate_submission(out, data)
     if problems:  # our own output must be valid; anything else is a bug worth a loud message
         raise RuntimeError(f"gi-bench wrote an invalid submission ({len(problems)} problems, first: {problems[0]})")
-    shutil.rmtree(partial, ignore_errors=True)
-    fsync_dir(out)
     del torch
 
     report = EvaluateReport(out=out, scenes=total, resumed=resumed, rows=pred_block["rows"], encoder_s=enc,
@@ -703,6 +737,10 @@ def run_evaluate(config: EvaluateConfig) -> EvaluateReport:
         scored = score_submission(ScoreConfig(submission=out, data=data, out=out / "results.json",
                                               images=config.images, overwrite=True))
         report.results, report.table = scored.results, scored.table()
+    # Only now is the run finished: until here a kill leaves .partial/ and the same command completes the run.
+    discard(partial)
+    _remove_dead_scratch(out)
+    fsync_dir(out)
     return report
 
 
