@@ -252,6 +252,11 @@ def score_submission(config: ScoreConfig) -> ScoreReport:
     try:
         if config.images:
             out.parent.mkdir(parents=True, exist_ok=True)
+            from gi_bench.benchmark.evaluate import _scratch_owner_alive
+
+            for stale in out.parent.glob(".tmp-images-*"):  # a killed scoring's scratch (its process is gone)
+                if not _scratch_owner_alive(stale.name):
+                    discard(stale)
             img_tmp = make_temp_dir(out.parent, "images")
         for sid in info.scene_ids:
             table, gt, sigma, pred = _read_scene(data, sid, *preds[sid])

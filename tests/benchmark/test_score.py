@@ -144,3 +144,13 @@ def test_score_writes_images_atomically_and_refuses_to_replace_without_overwrite
     folders = {p.split("/")[0] for v in doc["images"].values() for f in v.values() for p in f.values()}
     assert len(folders) == 1 and folders != first  # a new folder per scoring, named by results.json
     assert sorted(p.name for p in out.parent.iterdir()) == sorted(["results.json", *folders])
+
+
+def test_regression_a_killed_scorings_scratch_images_are_removed_by_the_next_scoring(tmp_path):
+    out = tmp_path / "r" / "results.json"
+    out.parent.mkdir()
+    dead = out.parent / ".tmp-images-999999999-deadbeef"  # no such process
+    dead.mkdir()
+    (dead / "x.png").write_bytes(b"partial")
+    score_submission(ScoreConfig(FROZEN / "submission", FROZEN / "dataset", out))
+    assert not dead.exists()
