@@ -534,7 +534,7 @@ def render_path_traced_centre(converted, camera, width: int, height: int, spp: i
     start = time.perf_counter()
     dirs = pixel_directions(camera, int(width), int(height))
     d_all = [mi.Float(_aligned_f32(dirs[:, k])) for k in range(3)]
-    origin = mi.Point3f(*(dr.opaque(mi.Float, float(v)) for v in camera.position))
+    origin = mi.Point3f(*(dr.opaque(mi.Float, float(v)) for v in converted.to_local(camera.position)))
     total = np.zeros((pixels, 3), np.float64)
     done, pass_index = 0, 0
     while done < spp:
@@ -589,7 +589,7 @@ def _path_tracing_rows(config: TradeoffConfig, scenes: list[_Scene], spps: list[
     import time
 
     from gi_bench.render.backend import load_mitsuba
-    from gi_bench.render.mitsuba_scene import to_mitsuba
+    from gi_bench.render.mitsuba_scene import needs_centring, to_mitsuba
     from gi_bench.render.views import render_path_traced
     from gi_bench.usd import read_usd
 
@@ -600,8 +600,8 @@ def _path_tracing_rows(config: TradeoffConfig, scenes: list[_Scene], spps: list[
         from gi_bench.dataset.layout import SCENE_USD_NAME, DatasetLayout
 
         t0 = time.perf_counter()
-        converted = to_mitsuba(read_usd(DatasetLayout(config.data).scene_file(scene.scene_id, SCENE_USD_NAME)),
-                               allow_dark=True)
+        source = read_usd(DatasetLayout(config.data).scene_file(scene.scene_id, SCENE_USD_NAME))
+        converted = to_mitsuba(source, allow_dark=True, centre=needs_centring(source))
         convert_s[scene.scene_id] = time.perf_counter() - t0
         warmed = set()
         for view in scene.views:

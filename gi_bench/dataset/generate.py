@@ -294,7 +294,7 @@ def _views(scene, preset, seed: int, index: int) -> tuple[list, str | None]:
 
     from gi_bench.dataset.scene_views import render_scene_views
     from gi_bench.generators.indoor import scene_rng, scene_seed_sequence
-    from gi_bench.render.mitsuba_scene import to_mitsuba
+    from gi_bench.render.mitsuba_scene import needs_centring, to_mitsuba
     from gi_bench.render.views import place_cameras
 
     settings = view_settings(preset)
@@ -306,7 +306,7 @@ def _views(scene, preset, seed: int, index: int) -> tuple[list, str | None]:
         return [], str(exc)
     children = scene_seed_sequence(preset.name, seed, index, "references").spawn(len(cameras))
     seeds = [int(c.generate_state(1, np.uint32)[0]) for c in children]
-    return render_scene_views(to_mitsuba(scene), cameras, settings, seeds), None
+    return render_scene_views(to_mitsuba(scene, centre=needs_centring(scene)), cameras, settings, seeds), None
 
 
 def generate_scene_task(config: GenerateConfig, split: str, index: int) -> SceneResult:

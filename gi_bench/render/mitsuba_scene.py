@@ -423,6 +423,12 @@ def _reach(scene: Scene) -> float:
     return reach
 
 
+def needs_centring(scene: Scene) -> bool:
+    """Whether `scene` reaches farther than `FAR_FROM_ORIGIN` from the origin, where a world-frame conversion biases
+    the references (module docstring): convert it with ``centre=needs_centring(scene)``."""
+    return _reach(scene) > FAR_FROM_ORIGIN
+
+
 def to_mitsuba(scene: Scene, allow_dark: bool = False, vertex_normals: bool = False,
                centre: bool = False) -> MitsubaScene:
     """Build the Mitsuba scene of `scene` in memory (grouping and rules: module docstring).

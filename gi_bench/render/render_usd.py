@@ -393,7 +393,7 @@ def lookup_surfaces(converted, scene, points: np.ndarray, normals: np.ndarray,
 
     for start in range(0, m, batch):
         sl = slice(start, min(m, start + batch))
-        ray = mi.Ray3f(vec(mi.Point3f, p[sl] + PROBE_OFFSET * n[sl]), vec(mi.Vector3f, -n[sl]))
+        ray = mi.Ray3f(vec(mi.Point3f, converted.to_local(p[sl] + PROBE_OFFSET * n[sl])), vec(mi.Vector3f, -n[sl]))
         ray.maxt = mi.Float(2 * PROBE_OFFSET)
         si = converted.mi_scene.ray_intersect(ray)
         group = converted.group_index(si)
@@ -583,7 +583,7 @@ def render_usd(config: RenderConfig, warn: Callable[[str], None] | None = None) 
     from gi_bench.dataset.scene_views import view_meta, view_rows, view_timings, write_scene_views
     from gi_bench.points import sample_query_points, sample_scene_points
     from gi_bench.render.ground_truth import ReferenceSettings, query_ground_truth
-    from gi_bench.render.mitsuba_scene import ConversionWarning, to_mitsuba
+    from gi_bench.render.mitsuba_scene import ConversionWarning, needs_centring, to_mitsuba
     from gi_bench.scene import LIGHT_KINDS
     from gi_bench.usd import UsdReadWarning, read_usd, write_usd
 
@@ -616,7 +616,7 @@ def render_usd(config: RenderConfig, warn: Callable[[str], None] | None = None) 
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", ConversionWarning)  # listed in stats["warnings"]
         try:
-            converted = to_mitsuba(scene, allow_dark=config.allow_dark)
+            converted = to_mitsuba(scene, allow_dark=config.allow_dark, centre=needs_centring(scene))
         except UsageError as exc:
             raise UsageError(f"{str(config.scene)!r}: {exc}") from None
     conversion_warnings = [str(w) for w in converted.stats.get("warnings", [])]

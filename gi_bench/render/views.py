@@ -315,9 +315,9 @@ def place_cameras_without_rooms(scene: Scene, k: int, rng: np.random.Generator, 
     if k <= 0:
         return []
     if converted is None:
-        from gi_bench.render.mitsuba_scene import to_mitsuba
+        from gi_bench.render.mitsuba_scene import needs_centring, to_mitsuba
 
-        converted = to_mitsuba(scene, allow_dark=True)
+        converted = to_mitsuba(scene, allow_dark=True, centre=needs_centring(scene))
     lo, hi = (np.asarray(b, np.float64) for b in scene.bounds())
     centre = 0.5 * (lo + hi)
     radius = max(0.5 * float(np.linalg.norm(hi - lo)), 1e-3)
@@ -433,7 +433,9 @@ def _primary_hits(converted, origin: np.ndarray, dirs: np.ndarray) -> _Hits:
     def vec(cls, a):
         return cls(*(mi.Float(_aligned_f32(a[:, k])) for k in range(3)))
 
-    o = mi.Point3f(*(dr.opaque(mi.Float, float(v)) for v in origin))  # opaque: one kernel for all cameras
+    frame = np.asarray(getattr(converted, "origin", np.zeros(3)), np.float64)  # a scene-centred conversion's origin
+    local = np.asarray(origin, np.float64) - frame
+    o = mi.Point3f(*(dr.opaque(mi.Float, float(v)) for v in local))  # opaque: one kernel for all cameras
     ray = mi.Ray3f(o, vec(mi.Vector3f, dirs))
     si = scene.ray_intersect(ray)
     valid = si.is_valid()
@@ -450,7 +452,7 @@ def _primary_hits(converted, origin: np.ndarray, dirs: np.ndarray) -> _Hits:
 
     valid_np = np.asarray(valid.numpy(), bool)
     lobes = np.asarray(flags.numpy()).astype(np.int64) & int(mi.BSDFFlags.All)
-    hits = _Hits(valid=valid_np, t=np.asarray(si.t.numpy(), np.float64), p=comp(si.p), n=comp(si.n),
+    hits = _Hits(valid=valid_np, t=np.asarray(si.t.numpy(), np.float64), p=comp(si.p) + frame, n=comp(si.n),
                  albedo=comp(albedo), emission=comp(emission), group=np.asarray(group.numpy(), np.int64),
                  lambertian=lobes == int(mi.BSDFFlags.DiffuseReflection))
     for a in (hits.t, hits.p, hits.n, hits.albedo):
@@ -522,10 +524,11 @@ def render_path_traced(converted, camera: Camera, width: int, height: int, spp: 
 
     mi, dr, _ = load_mitsuba()
     camera_frame(camera)  # validates
+    frame = np.asarray(getattr(converted, "origin", np.zeros(3)), np.float64)  # scene-centred conversions
     sensor = mi.load_dict({
         "type": "perspective", "fov": float(camera.fov_deg), "fov_axis": "y",
-        "to_world": mi.ScalarTransform4f().look_at(origin=[float(v) for v in camera.position],
-                                                   target=[float(v) for v in camera.target],
+        "to_world": mi.ScalarTransform4f().look_at(origin=[float(v) for v in np.asarray(camera.position) - frame],
+                                                   target=[float(v) for v in np.asarray(camera.target) - frame],
                                                    up=[float(v) for v in camera.up]),
         "film": {"type": "hdrfilm", "width": int(width), "height": int(height), "rfilter": {"type": "box"},
                  "pixel_format": "rgb"},
@@ -563,7 +566,12 @@ def render_view(scene_or_converted, camera: Camera, width: int, height: int, *, 
     if pt_spp < 0:
         raise ValueError(f"pt_spp must be >= 0, got {pt_spp}")
     width, height = int(width), int(height)
-    converted = scene_or_converted if isinstance(scene_or_converted, MitsubaScene) else to_mitsuba(scene_or_converted)
+    if isinstance(scene_or_converted, MitsubaScene):
+        converted = scene_or_converted
+    else:
+        from gi_bench.render.mitsuba_scene import needs_centring
+
+        converted = to_mitsuba(scene_or_converted, centre=needs_centring(scene_or_converted))
 
     t0 = time.perf_counter()
     dirs = pixel_directions(camera, width, height)
@@ -581,7 +589,7 @@ def render_view(scene_or_converted, camera: Camera, width: int, height: int, *, 
     cls[hits.valid & is_light] = PIXEL_LIGHT
     cand = np.flatnonzero(cls == PIXEL_QUERY)
 
-    est = estimate_irradiance(converted.mi_scene, hits.p[cand], hits.n[cand], target_rel_error=target_rel_error,
+    est = estimate_irradiance(converted, hits.p[cand], hits.n[cand], target_rel_error=target_rel_error,
                               min_spp=min_spp, max_spp=max_spp, seed=seed) if len(cand) else None
     keep_local = np.asarray(est.valid, bool) if est is not None else np.zeros(0, bool)
     cls[cand[~keep_local]] = PIXEL_REJECTED
