@@ -140,7 +140,7 @@ def run_demo(out: str | Path, workers: int = 1, overwrite: bool = False, executo
         _say("5/6 stress: the quick profile of the numerical-stability suite")
         stressed = run_stress(StressConfig(out=stress_dir, models=tuple(default_models()), profile="quick",
                                            overwrite=True))
-        passed, total = len(stressed.checks) - len(stressed.failed), len(stressed.checks)
+        passed, total = sum(c.passed for c in stressed.checks), len(stressed.checks)
     stress_line = f"{passed} of {total} checks passed (report {stress_dir / 'stress.md'})"
     _say("6/6 leaderboard")
     site = build_leaderboard(results, out / "site", tradeoff=trade_dir, scaling=scale_dir, overwrite=True,

@@ -897,14 +897,17 @@ def _stress_html(info: dict | None) -> str:
             axes.setdefault(str(c.get("axis")), []).append(c)
         rows = []
         for axis, checks in axes.items():
-            failed = [c for c in checks if not c.get("passed")]
+            failed = [c for c in checks if not c.get("passed") and not c.get("known")]
+            known = [c for c in checks if not c.get("passed") and c.get("known")]
             first = (f'{_esc(failed[0].get("case"))}: {_esc(failed[0].get("quantity"))} = '
                      f'{_esc(failed[0].get("value"))}') if failed else "–"
             rows.append(f"<tr><td><code>{_esc(axis)}</code></td><td class=\"num\">{len(checks)}</td>"
-                        f"<td class=\"num\">{len(checks) - len(failed)}</td><td class=\"num\">{len(failed)}</td>"
+                        f"<td class=\"num\">{len(checks) - len(failed) - len(known)}</td>"
+                        f"<td class=\"num\">{len(failed)}</td><td class=\"num\">{len(known)}</td>"
                         f"<td>{first}</td></tr>")
         parts.append('<table class="data"><thead><tr><th>Axis</th><th>Checks</th><th>Passed</th><th>Failed</th>'
-                     '<th>First failure</th></tr></thead><tbody>' + "".join(rows) + "</tbody></table>")
+                     '<th>Known limitations</th><th>First failure</th></tr></thead><tbody>' + "".join(rows)
+                     + "</tbody></table>")
     if info["html"]:
         parts.append(f'<p><a id="stress-report" href="{_esc(info["html"])}">Every check, with its measured value '
                      "and tolerance</a></p>")

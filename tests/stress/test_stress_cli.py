@@ -70,3 +70,19 @@ def test_bad_input_is_one_line_and_exit_2(tmp_path, args, needle):
     r = gi("stress", "--out", tmp_path / "s", *args)
     assert r.returncode == 2 and needle in r.stderr and len(r.stderr.strip().splitlines()) == 1, r.stderr
     assert not (tmp_path / "s").exists()
+
+
+def test_a_documented_limitation_is_reported_as_known_and_does_not_fail_the_run(tmp_path, monkeypatch):
+    import gi_bench.benchmark.stress as stress
+
+    def limited(ctx):
+        c = check("demo_known", "case", "reference", "a value over its tolerance", 2.0, 1.0)
+        c.known = "a documented limitation"
+        yield c
+        yield check("demo_known", "case 2", "reference", "fine", 0.5, 1.0)
+
+    monkeypatch.setattr(stress, "_axes", lambda: {"demo_known": limited})
+    report = run_stress(StressConfig(out=tmp_path / "r"))
+    assert report.failed == [] and len(report.known) == 1
+    assert "known limitation" in (tmp_path / "r" / "stress.md").read_text()
+    assert "1 known limitation(s)" in report.summary_line()

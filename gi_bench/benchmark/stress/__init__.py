@@ -39,6 +39,7 @@ class Check:
     passed: bool
     note: str = ""
     seconds: float = 0.0
+    known: str = ""  # a documented limitation: a failure here is reported as "known" and does not fail the run
 
     def to_dict(self) -> dict:
         d = asdict(self)
@@ -121,11 +122,18 @@ class StressReport:
 
     @property
     def failed(self) -> list[Check]:
-        return [c for c in self.checks if not c.passed]
+        """Failed checks that are not documented limitations (these set the exit code)."""
+        return [c for c in self.checks if not c.passed and not c.known]
+
+    @property
+    def known(self) -> list[Check]:
+        return [c for c in self.checks if not c.passed and c.known]
 
     def summary_line(self) -> str:
-        return (f"gi-bench: stress: {len(self.checks)} checks, {len(self.checks) - len(self.failed)} passed, "
-                f"{len(self.failed)} failed, in {self.seconds:.1f} s; report in {str(self.out / REPORT_MD)!r}")
+        passed = sum(c.passed for c in self.checks)
+        return (f"gi-bench: stress: {len(self.checks)} checks, {passed} passed, {len(self.failed)} failed, "
+                f"{len(self.known)} known limitation(s), in {self.seconds:.1f} s; report in "
+                f"{str(self.out / REPORT_MD)!r}")
 
 
 def run_stress(config: StressConfig) -> StressReport:
@@ -184,7 +192,7 @@ def add_parser(sub) -> None:
         description="Run every stress axis (light intensity over 10 decades, far-away and rescaled scenes, "
                     "degenerate geometry, extreme materials and lights, model numerics, metric edge cases) through "
                     "the references, the given models and the metrics; write stress.json, stress.md and "
-                    "stress.html into DIR. Exit 1 when a check fails.")
+                    "stress.html into DIR. Exit 1 when a check fails (documented limitations are reported as known).")
     p.add_argument("--model", dest="models", action="append", default=[], metavar="MODEL",
                    help="a gi-bench checkpoint to stress (repeatable; default: the shipped ones when present)")
     p.add_argument("--out", required=True, metavar="DIR", help="folder for the report")

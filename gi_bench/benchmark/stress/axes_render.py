@@ -607,7 +607,11 @@ def extreme_materials_lights(ctx: StressContext) -> Iterator[Check]:
             note = f"{len(fp)} points × {spp_f} spp"
             if albedo >= RR_FINITE_VARIANCE_ALBEDO:
                 note = RR_NOTE + note
-            return _pooled_check(axis, f"furnace albedo {albedo:g}", est, math.pi * le / (1 - albedo), note=note)
+            checks = _pooled_check(axis, f"furnace albedo {albedo:g}", est, math.pi * le / (1 - albedo), note=note)
+            if albedo >= RR_FINITE_VARIANCE_ALBEDO:
+                for c in checks:
+                    c.known = "Mitsuba's Russian roulette: infinite-variance samples for albedo >= 0.975"
+            return checks
         yield from _timed(furnace)
 
     def albedo_zero() -> list[Check]:

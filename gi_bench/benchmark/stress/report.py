@@ -21,7 +21,8 @@ def _fmt(v) -> str:
 
 def _rows(checks: list[Check]) -> list[list[str]]:
     return [[c.axis, c.case, c.subject, c.quantity, _fmt(c.value), _fmt(c.tolerance), "yes" if c.finite else "**no**",
-             "pass" if c.passed else "**FAIL**", c.note] for c in checks]
+             "pass" if c.passed else ("known limitation" if c.known else "**FAIL**"),
+             (f"{c.known}. {c.note}" if c.known and not c.passed else c.note)] for c in checks]
 
 
 HEAD = ["axis", "case", "subject", "quantity", "value", "tolerance", "finite", "result", "note"]
@@ -30,7 +31,8 @@ HEAD = ["axis", "case", "subject", "quantity", "value", "tolerance", "finite", "
 def markdown(checks: list[Check], meta: dict) -> str:
     lines = [f"# gi-bench stress report ({meta['profile']} profile)", "",
              f"Run {meta['created_utc']} on {meta['machine']}, gi-bench {meta['gi_bench_version']}, "
-             f"{meta['seconds']:.0f} s. {meta['passed']} of {meta['checks']} checks passed.", ""]
+             f"{meta['seconds']:.0f} s. {meta['passed']} of {meta['checks']} checks passed, {meta['failed']} failed, "
+             f"{meta['known']} known limitation(s).", ""]
     axes = list(dict.fromkeys(c.axis for c in checks))
     for axis in axes:
         sub = [c for c in checks if c.axis == axis]
@@ -49,13 +51,13 @@ def html_page(checks: list[Check], meta: dict) -> str:
                     + "".join(f"<th>{h}</th>" for h in HEAD[1:]) + "</tr></thead><tbody>")
         for c, row in zip([c for c in checks if c.axis == axis], _rows([c for c in checks if c.axis == axis]),
                           strict=True):
-            cls = "pass" if c.passed else "fail"
+            cls = "pass" if c.passed else ("known" if c.known else "fail")
             body.append(f'<tr class="{cls}">' + "".join(f"<td>{html.escape(cell.replace('**', ''))}</td>"
                                                         for cell in row[1:]) + "</tr>")
         body.append("</tbody></table>")
     style = ("body{font:14px/1.45 system-ui,sans-serif;margin:2em;color:#222}table{border-collapse:collapse;"
              "margin-bottom:1.5em}td,th{border:1px solid #ddd;padding:3px 8px;text-align:left;vertical-align:top}"
-             "tr.fail td{background:#fde8e8}th{background:#f5f5f5}")
+             "tr.fail td{background:#fde8e8}tr.known td{background:#fdf6e3}th{background:#f5f5f5}")
     return (f"<!doctype html><html><head><meta charset='utf-8'><title>gi-bench stress report</title>"
             f"<style>{style}</style></head><body>{''.join(body)}</body></html>\n")
 
@@ -78,7 +80,7 @@ def write_report(report, config) -> None:
             "created_utc": datetime.now(UTC).strftime("%Y-%m-%dT%H:%M:%SZ"),
             "machine": f"{platform.machine()}, {platform.processor() or 'cpu'}, Python {platform.python_version()}",
             "gi_bench_version": __version__, "seconds": report.seconds, "checks": len(report.checks),
-            "passed": sum(c.passed for c in report.checks)}
+            "passed": sum(c.passed for c in report.checks), "known": len(report.known), "failed": len(report.failed)}
     try:
         with open("/proc/cpuinfo") as f:
             for line in f:
