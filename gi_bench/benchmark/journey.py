@@ -86,9 +86,13 @@ def run_demo(out: str | Path, workers: int = 1, overwrite: bool = False, executo
     if out.exists() and not out.is_dir():
         raise UsageError(f"--out {str(out)!r} is an existing file; choose a folder for the demo")
     data = out / "dataset"
+    gen_config = GenerateConfig(out=data, preset="tiny", seed=0, workers=workers, overwrite=overwrite,
+                                executor=executor, dask_address=dask_address)
+    problems = gen_config.validate()
+    if problems:  # before any progress line: bad arguments are one line and nothing else
+        raise UsageError(" / ".join(problems))
     _say(f"1/6 dataset: generating the tiny preset into {str(data)!r} (resumes)")
-    gen = generate_dataset(GenerateConfig(out=data, preset="tiny", seed=0, workers=workers, overwrite=overwrite,
-                                          executor=executor, dask_address=dask_address))
+    gen = generate_dataset(gen_config)
 
     notes = []
     models = []
