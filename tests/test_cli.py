@@ -152,7 +152,8 @@ def test_demo_runs_the_whole_journey_and_resumes(tmp_path):
     assert set(trade["models"]) == set(methods)
     assert (out / "scaling" / "scaling.csv").is_file() and (out / "scaling" / "scaling.png").is_file()
     stress = json.loads((out / "stress" / "stress.json").read_text())
-    assert stress["profile"] == "quick" and f"{stress['passed']} of {stress['checks']} checks passed" in r.stdout
+    assert stress["profile"] == "quick" and f"{stress['passed']} of {stress['total']} checks passed" in r.stdout
+    assert stress["total"] == len(stress["checks"])
     index = out / "site" / "index.html"
     assert f"leaderboard page: {index}" in r.stdout
     page = read_embedded_data(index.read_text())

@@ -137,7 +137,7 @@ def run_demo(out: str | Path, workers: int = 1, overwrite: bool = False, executo
     if (stress_dir / "stress.json").is_file() and not overwrite:
         _say("5/6 stress: already done")
         stress_doc = json.loads((stress_dir / "stress.json").read_text())
-        passed, total = stress_doc["passed"], stress_doc["checks"]
+        passed, total = stress_doc["passed"], stress_doc["total"]
     else:
         from gi_bench.benchmark.stress import StressConfig, default_models, run_stress
 

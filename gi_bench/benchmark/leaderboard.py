@@ -877,7 +877,7 @@ def _collect_stress(folder: Path | None, assets: _Assets) -> dict | None:
     html_name = None
     if (folder / "stress.html").is_file():
         html_name = assets.copy(folder / "stress.html", "assets/stress.html")
-    meta = {k: doc.get(k) for k in ("profile", "created_utc", "machine", "seconds", "checks", "passed")}
+    meta = {k: doc.get(k) for k in ("profile", "created_utc", "machine", "seconds", "total", "passed")}
     return {"checks": checks, "notes": [], "html": html_name, "meta": meta}
 
 
@@ -891,7 +891,7 @@ def _stress_html(info: dict | None) -> str:
                      f'{_esc(meta.get("created_utc"))} on {_esc(meta.get("machine"))}): references, models and '
                      'metrics at the edges — light over 10 decades, far-away and rescaled scenes, degenerate '
                      'geometry, extreme materials and lights, model numerics, metric edge cases. '
-                     f'{_esc(meta.get("passed"))} of {_esc(meta.get("checks"))} checks passed.</p>')
+                     f'{_esc(meta.get("passed"))} of {_esc(meta.get("total"))} checks passed.</p>')
         axes: dict[str, list[dict]] = {}
         for c in info["checks"]:
             axes.setdefault(str(c.get("axis")), []).append(c)

@@ -28,6 +28,7 @@ def test_the_command_writes_the_report_and_the_leaderboard_shows_it(tmp_path):
     doc = json.loads((out / "stress.json").read_text())
     assert doc["kind"] == "gi-bench-stress-report" and doc["profile"] == "quick"
     assert doc["checks"] and all(c["axis"] == "degenerate_geometry" and c["passed"] for c in doc["checks"])
+    assert doc["total"] == len(doc["checks"]) == doc["passed"] and doc["failed"] == 0
     md = (out / "stress.md").read_text()
     assert "## degenerate_geometry" in md and "| flipped_floor / sampled queries |" in md
     assert "<table>" in (out / "stress.html").read_text()
@@ -38,6 +39,7 @@ def test_the_command_writes_the_report_and_the_leaderboard_shows_it(tmp_path):
     site = build_leaderboard([FROZEN_RESULTS], tmp_path / "site", stress=out)
     page = site.index.read_text()
     assert 'id="stress"' in page and "degenerate_geometry" in page
+    assert f"{doc['passed']} of {doc['total']} checks passed" in page
     assert (tmp_path / "site" / "assets" / "stress.html").is_file()
 
     again = gi("stress", "--out", out, "--axis", "degenerate_geometry")

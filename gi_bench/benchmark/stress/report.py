@@ -31,7 +31,7 @@ HEAD = ["axis", "case", "subject", "quantity", "value", "tolerance", "finite", "
 def markdown(checks: list[Check], meta: dict) -> str:
     lines = [f"# gi-bench stress report ({meta['profile']} profile)", "",
              f"Run {meta['created_utc']} on {meta['machine']}, gi-bench {meta['gi_bench_version']}, "
-             f"{meta['seconds']:.0f} s. {meta['passed']} of {meta['checks']} checks passed, {meta['failed']} failed, "
+             f"{meta['seconds']:.0f} s. {meta['passed']} of {meta['total']} checks passed, {meta['failed']} failed, "
              f"{meta['known']} known limitation(s).", ""]
     axes = list(dict.fromkeys(c.axis for c in checks))
     for axis in axes:
@@ -45,7 +45,7 @@ def markdown(checks: list[Check], meta: dict) -> str:
 def html_page(checks: list[Check], meta: dict) -> str:
     body = [f"<h1>gi-bench stress report ({html.escape(meta['profile'])} profile)</h1>",
             f"<p>Run {html.escape(meta['created_utc'])} on {html.escape(meta['machine'])}; "
-            f"{meta['passed']} of {meta['checks']} checks passed.</p>"]
+            f"{meta['passed']} of {meta['total']} checks passed.</p>"]
     for axis in dict.fromkeys(c.axis for c in checks):
         body.append(f"<h2>{html.escape(axis)}</h2><table><thead><tr>"
                     + "".join(f"<th>{h}</th>" for h in HEAD[1:]) + "</tr></thead><tbody>")
@@ -79,7 +79,7 @@ def write_report(report, config) -> None:
     meta = {"profile": config.profile, "seed": config.seed, "models": list(config.models),
             "created_utc": datetime.now(UTC).strftime("%Y-%m-%dT%H:%M:%SZ"),
             "machine": f"{platform.machine()}, {platform.processor() or 'cpu'}, Python {platform.python_version()}",
-            "gi_bench_version": __version__, "seconds": report.seconds, "checks": len(report.checks),
+            "gi_bench_version": __version__, "seconds": report.seconds, "total": len(report.checks),
             "passed": sum(c.passed for c in report.checks), "known": len(report.known), "failed": len(report.failed)}
     try:
         with open("/proc/cpuinfo") as f:
