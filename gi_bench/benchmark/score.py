@@ -241,7 +241,7 @@ def score_submission(config: ScoreConfig) -> ScoreReport:
                          "to see them all")
     sub, _ = read_json_document(sub_dir / SUBMISSION_NAME, SUBMISSION_NAME)
     split = sub["dataset"]["split"]
-    info = open_split(data, split, require_ground_truth=True)
+    info = open_split(data, split, require_ground_truth=True, purpose="score against")
     preds = _predictions_by_scene(sub_dir / sub["predictions"]["file"])
 
     query_inputs, view_scores, view_floor_scores, absent, images = {}, {}, {}, {}, {}

@@ -295,32 +295,12 @@ def _read_json(path: Path, what: str, fix: str) -> Any:
 
 
 def _open_dataset(root: Path, split: str) -> tuple[dict, str, list[str]]:
-    import hashlib
+    from gi_bench.dataset.torch_data import open_split
 
-    from gi_bench.dataset.layout import DatasetLayout
-    from gi_bench.dataset.manifest import SPLIT_NAMES, Manifest
-
-    layout = DatasetLayout(root)
-    if not root.is_dir():
-        raise UsageError(f"dataset folder {str(root)!r} does not exist; pass --data a folder made by gi-bench generate")
-    if not layout.manifest_path.is_file():
-        raise UsageError(f"{str(root)!r} has no manifest.json, so it is not a gi-bench dataset; "
-                         "pass --data a folder made by gi-bench generate")
-    raw = layout.manifest_path.read_bytes()
-    manifest = Manifest.from_json(raw.decode("utf-8", errors="replace"), source=str(layout.manifest_path))
-    if split not in SPLIT_NAMES:
-        raise UsageError(f"unknown split {split!r}; choose one of {', '.join(SPLIT_NAMES)}")
-    ids = manifest.splits.get(split) if isinstance(manifest.splits, dict) else None
-    if not ids:
-        have = ", ".join(sorted(s for s, v in (manifest.splits or {}).items() if v)) or "none"
-        raise UsageError(f"dataset {str(root)!r} has no {split} scenes (it has: {have}); pass --split one of them "
-                         "or generate more scenes")
-    if manifest.ground_truth != "included":
-        raise UsageError(f"dataset {str(root)!r} has no ground truth (ground_truth: {manifest.ground_truth}); "
-                         "the trade-off needs references: pass a dataset generated with them")
-    identity = {"manifest_sha256": hashlib.sha256(raw).hexdigest(), "preset": manifest.preset,
-                "seed": manifest.seed, "format_version": manifest.format_version}
-    return identity, identity["manifest_sha256"], [str(s) for s in ids]
+    info = open_split(root, split, require_ground_truth=True, purpose="compare path tracing against models on")
+    identity = {"manifest_sha256": info.manifest_sha256, "preset": info.manifest.preset,
+                "seed": info.manifest.seed, "format_version": info.manifest.format_version}
+    return identity, identity["manifest_sha256"], [str(s) for s in info.scene_ids]
 
 
 def _load_scene(root: Path, sid: str) -> _Scene:

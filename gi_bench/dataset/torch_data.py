@@ -66,8 +66,9 @@ class SplitInfo:
                 "format_version": self.manifest.format_version}
 
 
-def open_split(root: str | Path, split: str, require_ground_truth: bool = True) -> SplitInfo:
-    """The scenes of `split` of the dataset at `root`, checked enough to train on (no hashing)."""
+def open_split(root: str | Path, split: str, require_ground_truth: bool = True, purpose: str = "train on") -> SplitInfo:
+    """The scenes of `split` of the dataset at `root`, checked enough to train on or evaluate (the manifest is read,
+    the scene files are not hashed). `purpose` words the fix of a missing ground truth ("train on", "score", ...)."""
     root = Path(root).expanduser().absolute()
     layout = DatasetLayout(root)
     if not root.is_dir():
@@ -81,12 +82,14 @@ def open_split(root: str | Path, split: str, require_ground_truth: bool = True) 
         raise UsageError(f"unknown split {split!r}; choose one of {', '.join(SPLIT_NAMES)}")
     ids = manifest.splits.get(split) if isinstance(manifest.splits, dict) else None
     if not ids:
-        raise UsageError(f"dataset {str(root)!r} has no {split} scenes; generate more scenes (gi-bench generate "
-                         "--num-scenes N) so that the split is not empty")
+        have = ", ".join(sorted(s for s, v in (manifest.splits or {}).items() if v)) if isinstance(
+            manifest.splits, dict) else ""
+        raise UsageError(f"dataset {str(root)!r} has no {split} scenes (it has: {have or 'none'}); choose one of "
+                         "those splits or generate more scenes (gi-bench generate --num-scenes N)")
     if require_ground_truth and manifest.ground_truth != "included":
         why = ("its references were withheld by gi-bench publish" if manifest.ground_truth == "withheld"
                else "it was generated with --no-references")
-        raise UsageError(f"dataset {str(root)!r} has no ground truth ({why}); train on a dataset generated "
+        raise UsageError(f"dataset {str(root)!r} has no ground truth ({why}); {purpose} a dataset generated "
                          "with references")
     return SplitInfo(root=root, split=split, manifest=manifest,
                      manifest_sha256=hashlib.sha256(raw).hexdigest(), scene_ids=list(ids))
