@@ -44,7 +44,6 @@ from __future__ import annotations
 import hashlib
 import json
 import os
-import platform
 import shutil
 import sys
 import time
@@ -511,15 +510,9 @@ def hardware_block(device) -> dict:
     if device.type == "cuda":
         props = torch.cuda.get_device_properties(device)
         return {"device": f"cuda:{device.index or 0}", "name": props.name, "memory_bytes": int(props.total_memory)}
-    name = platform.processor() or platform.machine()
-    try:
-        with open("/proc/cpuinfo") as f:
-            for line in f:
-                if line.startswith("model name"):
-                    name = line.split(":", 1)[1].strip()
-                    break
-    except OSError:
-        pass
+    from gi_bench.machine import cpu_name
+
+    name = cpu_name()
     cores = os.cpu_count() or 1
     threads = torch.get_num_threads()
     return {"device": "cpu", "name": f"{name} ({cores} cores, {threads} torch threads)",

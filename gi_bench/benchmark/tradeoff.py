@@ -92,7 +92,6 @@ import io
 import json
 import math
 import os
-import platform
 import statistics
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -608,13 +607,9 @@ def _path_tracing_rows(config: TradeoffConfig, scenes: list[_Scene], spps: list[
 
 
 def _cpu_name() -> str:
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                return f"{line.split(':', 1)[1].strip()} ({os.cpu_count()} cores)"
-    except OSError:
-        pass
-    return f"{platform.processor() or platform.machine()} ({os.cpu_count()} cores)"
+    from gi_bench.machine import cpu_description
+
+    return cpu_description()
 
 
 # --- aggregation, table, files --------------------------------------------------------------------

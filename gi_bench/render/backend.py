@@ -19,7 +19,6 @@ from __future__ import annotations
 import functools
 import glob
 import os
-import platform
 import re
 import sys
 from dataclasses import asdict, dataclass
@@ -94,14 +93,9 @@ class BackendInfo:
 
 
 def _cpu_name() -> str:
-    try:
-        with open("/proc/cpuinfo") as f:
-            for line in f:
-                if line.startswith("model name"):
-                    return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    return platform.processor() or platform.machine()
+    from gi_bench.machine import cpu_name
+
+    return cpu_name()
 
 
 @functools.lru_cache(maxsize=1)

@@ -5,10 +5,10 @@ from __future__ import annotations
 import html
 import json
 import math
-import platform
 from datetime import UTC, datetime
 
 from gi_bench.benchmark.stress import REPORT_HTML, REPORT_JSON, REPORT_MD, Check
+from gi_bench.machine import cpu_description
 
 
 def _fmt(v) -> str:
@@ -78,19 +78,9 @@ def write_report(report, config) -> None:
 
     meta = {"profile": config.profile, "seed": config.seed, "models": list(config.models),
             "created_utc": datetime.now(UTC).strftime("%Y-%m-%dT%H:%M:%SZ"),
-            "machine": f"{platform.machine()}, {platform.processor() or 'cpu'}, Python {platform.python_version()}",
+            "machine": cpu_description(),
             "gi_bench_version": __version__, "seconds": report.seconds, "total": len(report.checks),
             "passed": sum(c.passed for c in report.checks), "known": len(report.known), "failed": len(report.failed)}
-    try:
-        with open("/proc/cpuinfo") as f:
-            for line in f:
-                if line.startswith("model name"):
-                    import os
-
-                    meta["machine"] = f"{line.split(':', 1)[1].strip()} ({os.cpu_count()} cores)"
-                    break
-    except OSError:
-        pass
     out = report.out
     out.mkdir(parents=True, exist_ok=True)
     doc = {"kind": "gi-bench-stress-report", "version": 1, **meta, "checks": [c.to_dict() for c in report.checks]}
