@@ -15,7 +15,12 @@
 - Head: LayerNorm -> Linear(C -> 3) -> Softplus (irradiance >= 0, in W·m⁻²).
 - Queries are decoded `config.query_chunk` at a time: each query depends only on its own
   neighbours, so peak memory is O(query_chunk · k · C) whatever M and A are (plus the anchors'
-  projected keys and values, O(A · C) per block, computed once per call).
+  projected keys and values, O(A · C) per block, computed once per call). On CPU a chunk is further
+  cut into blocks of about `CPU_BLOCK_ELEMENTS` neighbour-tensor elements, so the element-wise passes
+  run in cache.
+- Inference (no autograd) takes a leaner path with the same values: gathers through the embedding
+  kernel, in-place updates of the [m, k, ·] tensors, the softmax normalised after the weighted sum.
+  perf/RESULTS.md has the throughput.
 """
 
 from __future__ import annotations
@@ -26,6 +31,17 @@ from torch import nn
 
 from gi_bench.baselines.lte.config import LTEConfig
 from gi_bench.baselines.lte.sampling import knn
+
+# On CPU the decoder works through each chunk in blocks of rows whose [rows, k, C] neighbour tensors hold about
+# this many elements (4 MiB of float32: they stay in a core's L2 cache between the element-wise passes; 1.3x
+# faster than 4,096-row blocks at the tiny preset). GPUs take the whole chunk at once.
+CPU_BLOCK_ELEMENTS = 1 << 20
+
+
+def gather_rows(table: torch.Tensor, index: torch.Tensor) -> torch.Tensor:
+    """table [A, C], index [...] int64 -> [..., C]: `table[index]` through the embedding kernel (on CPU several
+    times faster than advanced indexing; gradients flow to `table` the same way)."""
+    return F.embedding(index, table)
 
 
 class VectorCrossAttentionBlock(nn.Module):
@@ -68,14 +84,31 @@ class VectorCrossAttentionBlock(nn.Module):
     def forward(self, x, keys_w1, values, neighbours, rel):
         # x [m, C]; keys_w1 [A, H]; values [A, C]; neighbours [m, k]; rel [m, k, 3]
         lin1, lin2 = self.pos[2], self.weight[0]
+        c = lin1.out_features
         h = self.pos[1](self.pos[0](rel))  # [m, k, P]
-        pos = self.pos[2](h)  # [m, k, C]
-        q_w1 = F.linear(self.to_q(self.norm_q(x)), lin2.weight)  # [m, H]
-        # W1·(k − q + pos) + b1 = W1·k − W1·q + (W1·P2)·h + (W1·b2 + b1)
-        bias = lin2.bias + lin2.weight @ lin1.bias
-        a = keys_w1[neighbours] - (q_w1 - bias)[:, None, :] + F.linear(h, lin2.weight @ lin1.weight)  # [m, k, H]
+        # pos = P2·h + b2 and (W1·P2)·h in one product: [m, k, C + H]
+        both = F.linear(h, torch.cat([lin1.weight, lin2.weight @ lin1.weight]),
+                        torch.cat([lin1.bias, lin1.bias.new_zeros(lin2.out_features)]))
+        pos, pos_w1 = both[..., :c], both[..., c:]
+        # W1·(k − q + pos) + b1 = W1·k − (W1·q − W1·b2 − b1) + (W1·P2)·h
+        q_w1 = F.linear(self.to_q(self.norm_q(x)), lin2.weight) - (lin2.bias + lin2.weight @ lin1.bias)  # [m, H]
+        inplace = not torch.is_grad_enabled()  # in-place updates only where autograd keeps nothing
+        a = gather_rows(keys_w1, neighbours)  # [m, k, H]
+        a = a.add_(pos_w1).sub_(q_w1[:, None, :]) if inplace else a + pos_w1 - q_w1[:, None, :]
         logits = self.weight[2](self.weight[1](a))  # [m, k, C]
-        return self._finish(x, logits, values[neighbours] + pos)
+        vp = gather_rows(values, neighbours)  # [m, k, C]
+        vp = vp.add_(pos) if inplace else vp + pos
+        if self.training and self.attn_drop.p > 0:
+            attended = (self.attn_drop(torch.softmax(logits, dim=1)) * vp).sum(dim=1)
+        else:
+            # softmax over the neighbours per channel, normalised after the sum: Σ_j e_j·vp_j / Σ_j e_j with
+            # e = exp(logit − max_j logit) (the same value; no strided softmax pass, no [m, k, C] weights)
+            shifted = logits.sub_(logits.amax(dim=1, keepdim=True)) if inplace else \
+                logits - logits.amax(dim=1, keepdim=True)
+            e = shifted.exp_() if inplace else shifted.exp()
+            attended = (vp.mul_(e) if inplace else vp * e).sum(dim=1) / e.sum(dim=1)  # [m, C]; Σ e >= 1
+        x = x + self.drop(self.out(attended))
+        return x + self.drop(self.ffn(self.norm_ffn(x)))
 
     def reference_forward(self, x, anchor_feat, neighbours, rel):
         """The block written literally (slower); `anchor_feat` [A, C] before `project_anchors`."""
@@ -105,12 +138,15 @@ class LocalQueryDecoder(nn.Module):
             return query.new_zeros(0, 3)
         anchors = self.anchor_proj(anchor_feat)
         projected = [block.project_anchors(anchors) for block in self.blocks]
+        rows = self.query_chunk
+        if anchor_xyz.device.type == "cpu" and not torch.compiler.is_compiling() and not torch.jit.is_tracing():
+            rows = max(1, min(rows, CPU_BLOCK_ELEMENTS // (min(self.k, anchor_xyz.shape[0]) * anchors.shape[1])))
         out = []
-        for start in range(0, query.shape[0], self.query_chunk):
-            chunk = query[start:start + self.query_chunk]
+        for start in range(0, query.shape[0], rows):
+            chunk = query[start:start + rows]
             with torch.no_grad():
                 neighbours = knn(chunk[:, :3], anchor_xyz, self.k, self.knn_chunk)  # [m, min(k, A)]
-            rel = anchor_xyz[neighbours] - chunk[:, None, :3]  # [m, k, 3]
+            rel = gather_rows(anchor_xyz, neighbours) - chunk[:, None, :3]  # [m, k, 3]
             x = self.embed(chunk)
             for block, (keys_w1, values) in zip(self.blocks, projected, strict=True):
                 x = block(x, keys_w1, values, neighbours, rel)

@@ -188,6 +188,52 @@ def test_decoder_block_fast_path_equals_the_literal_formula():
                                rtol=1e-5, atol=1e-5)
 
 
+def test_decoder_block_in_place_inference_path_equals_the_autograd_path():
+    # Under no_grad the block updates its [m, k, C] tensors in place and normalises the softmax after the sum;
+    # with gradients on it takes the out-of-place path. Both must equal the literal formula, and the gradient
+    # path must give the literal formula's gradients.
+    torch.manual_seed(1)
+    block = VectorCrossAttentionBlock(16, 2.0, 0.0, pos_hidden=8, weight_hidden=12).eval()
+    anchors = torch.randn(40, 16, requires_grad=True)
+    x, nb, rel = torch.randn(25, 16), torch.randint(0, 40, (25, 7)), torch.randn(25, 7, 3) * 3.0
+    with torch.no_grad():
+        keys_w1, values = block.project_anchors(anchors)
+        fast = block(x, keys_w1, values, nb, rel)
+    literal = block.reference_forward(x, anchors, nb, rel)
+    torch.testing.assert_close(fast, literal.detach(), rtol=1e-5, atol=1e-5)
+    (literal ** 2).sum().backward()
+    want = anchors.grad.clone()
+    anchors.grad = None
+    keys_w1, values = block.project_anchors(anchors)
+    (block(x, keys_w1, values, nb, rel) ** 2).sum().backward()
+    torch.testing.assert_close(anchors.grad, want, rtol=1e-4, atol=1e-5)
+
+
+def test_decoder_block_attention_dropout_applies_in_training_only():
+    torch.manual_seed(2)
+    block = VectorCrossAttentionBlock(16, 2.0, 0.5, pos_hidden=8, weight_hidden=12)
+    anchors = torch.randn(30, 16)
+    x, nb, rel = torch.randn(20, 16), torch.randint(0, 30, (20, 5)), torch.randn(20, 5, 3)
+    keys_w1, values = block.project_anchors(anchors)
+    train_a, train_b = block(x, keys_w1, values, nb, rel), block(x, keys_w1, values, nb, rel)
+    assert not torch.allclose(train_a, train_b)  # dropout draws differ
+    block.eval()
+    torch.testing.assert_close(block(x, keys_w1, values, nb, rel), block.reference_forward(x, anchors, nb, rel),
+                               rtol=1e-5, atol=1e-5)
+
+
+def test_cpu_row_blocks_do_not_change_predictions(monkeypatch):
+    from gi_bench.baselines.lte import decoder
+
+    scene, query = box_room(800, 300)
+    model = tiny()
+    with torch.no_grad():
+        whole = model(scene, query)
+        monkeypatch.setattr(decoder, "CPU_BLOCK_ELEMENTS", 16 * 64 * 11)  # 11 rows per block
+        blocked = model(scene, query)
+    torch.testing.assert_close(blocked, whole, rtol=1e-5, atol=1e-6)
+
+
 @pytest.mark.parametrize("k", [1, 8, 32])
 def test_grid_knn_finds_the_exact_neighbours(k):
     scene, query = box_room(3000, 500, seed=k)
