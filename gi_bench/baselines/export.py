@@ -24,10 +24,27 @@ What exports with torch 2.13 (tested in tests/baselines/test_export.py):
 - ``renderformer``: torch.export fails (the decode loop over ``range(0, M, chunk)`` specialises M),
   so it is a traced TorchScript program, dynamic in N and M, equal to the checkpoint within
   float32 tolerance (rtol 1e-4, atol 1e-5).
-- ``lte``: neither works: farthest point sampling, voxel keys and ``torch.split(.., counts.tolist())``
-  are data-dependent (torch.export: GuardOnDataDependentSymNode) and tracing freezes the point counts
-  (wrong values at a second N). `export_model` says so (UsageError); use the checkpoint itself as the
-  model file (`load_model_file` and evaluation accept it).
+- ``lte``: a traced TorchScript program, dynamic in N and M, equal to the checkpoint within float32
+  rounding (shipped lte-tiny: max |difference| 2.4e-7 over the checked sizes, where the checkpoint decodes
+  in two query chunks and the program in one; 0.0 at N=5000, M=8192; tested within rtol 1e-5, atol 1e-6).
+  Its data-dependent steps (sampling, k nearest neighbours, voxel grid and serialization codes, patch
+  layouts, sparse-conv neighbour tables, pooling cells) are the registered operators of
+  `gi_bench.baselines.lte.ops`, which the eager model calls too; the trace records each as one
+  ``gi_bench::*`` call instead of freezing its counts. Loading the file therefore needs gi_bench
+  installed: its record lists ``requires: ["gi_bench.baselines.lte.ops"]`` and `load_model_file` imports
+  that first (only gi_bench modules; a one-line `UsageError` if it cannot).
+  Why not torch.export (tried with torch 2.13, strict and non-strict): the operators' unbacked sizes meet
+  guards such as ``Eq(1, K)`` (patch size K) inside ``scaled_dot_product_attention``, and past those the
+  decoder's Python loop ``for start in range(0, M, query_chunk)`` (decoder.py) specialises M. ``auto``
+  therefore does not try it for lte (`AUTO_SKIPS_TORCH_EXPORT`, recorded as the fallback reason; an
+  attempt took 15 s to fail); ``method="torch.export"`` still does. Tracing unrolls that loop to one slice
+  ``query[0:2^30]``, valid for any M. Why tracing is safe here: everything outside the operators is shape
+  arithmetic that tracing records (``tensor.shape`` is traced) and fixed per-model constants, and the
+  verification below catches a frozen count (a test turns one operator back into plain Python and
+  expects the refusal).
+
+A model neither exporter can capture is refused with the reasons (UsageError); its checkpoint itself remains
+a model file (`load_model_file` and evaluation accept it).
 """
 
 from __future__ import annotations
@@ -49,6 +66,14 @@ METADATA_NAME = "gi_bench.json"
 EXPORT_FORMAT_VERSION = 1
 METHODS = ("auto", "torch.export", "torchscript")
 PROGRAM_QUERY_CHUNK = 1 << 30  # the query_chunk of the exported copy: every M is one chunk
+# Modules whose import registers the custom operators a model's program calls (``gi_bench.json`` "requires").
+PROGRAM_REQUIRES = {"lte": ("gi_bench.baselines.lte.ops",)}
+# Models for which ``method="auto"`` does not try torch.export (it is known to fail, and trying costs 5-15 s of
+# CPU): the reason goes into the file's record as the fallback reason. ``method="torch.export"`` still tries.
+AUTO_SKIPS_TORCH_EXPORT = {
+    "lte": "not tried: the operators' unbacked sizes meet guards in scaled_dot_product_attention (Eq(1, K)) and "
+           "the decoder's loop over range(0, M, query_chunk) specialises M (torch 2.13)",
+}
 
 
 class StandardSignature(nn.Module):
@@ -90,7 +115,7 @@ class ExportReport:
     metadata: dict = field(default_factory=dict, repr=False)
 
     def summary_line(self) -> str:
-        why = f" (torch.export failed: {self.fallback_reason})" if self.fallback_reason else ""
+        why = f" (why not torch.export: {self.fallback_reason})" if self.fallback_reason else ""
         sizes = ", ".join(f"N={n} M={m}" for n, m in self.checked_sizes)
         return (f"exported {self.model_name} as {self.method}{why} to {str(self.path)!r}; verified at {sizes}: "
                 f"max |difference| {self.max_abs_diff:.3g}")
@@ -193,10 +218,14 @@ def export_model(checkpoint: str | os.PathLike, out: str | os.PathLike, method: 
             "model_config": info.model_config, "training": info.training, "torch_version": torch.__version__,
             "signature": "(scene_points [N,12] f32, query_points [M,9] f32) -> [M,3] f32",
             "program_query_chunk": None if chunk is None else PROGRAM_QUERY_CHUNK,
-            "checked_sizes": [list(x) for x in sizes], "rtol": rtol, "atol": atol}
+            "checked_sizes": [list(x) for x in sizes], "rtol": rtol, "atol": atol,
+            "requires": list(PROGRAM_REQUIRES.get(info.model_name, ()))}
 
     attempts = ["torch.export", "torchscript"] if method == "auto" else [method]
     reasons: list[str] = []
+    if method == "auto" and info.model_name in AUTO_SKIPS_TORCH_EXPORT:
+        attempts.remove("torch.export")
+        reasons.append(f"torch.export: {AUTO_SKIPS_TORCH_EXPORT[info.model_name]}")
     for attempt in attempts:
         try:
             if attempt == "torch.export":
@@ -286,7 +315,9 @@ class LoadedModel:
         from gi_bench.baselines.common import check_inputs
 
         check_inputs(scene_points, query_points)
-        with torch.no_grad():
+        # TorchScript's profiling executor re-profiles every new input shape (each scene has its own N), which
+        # made an lte program 2x slower than the eager model on its first calls; run it unoptimised instead.
+        with torch.no_grad(), torch.jit.optimized_execution(self.kind != "torchscript"):
             out = self._fn(scene_points.to(self.device, torch.float32), query_points.to(self.device, torch.float32))
         if not isinstance(out, torch.Tensor) or tuple(out.shape) != (query_points.shape[0], 3):
             shape = list(out.shape) if isinstance(out, torch.Tensor) else type(out).__name__
@@ -309,6 +340,7 @@ def load_model_file(path: str | os.PathLike, device: str | torch.device = "cpu")
         meta = {"kind": "gi-bench-checkpoint", "model_name": info.model_name, "model_config": info.model_config,
                 "training": info.training, "method": "checkpoint"}
         return LoadedModel(wrapper, kind, meta, device, module=model)
+    _import_requirements(path)
     if kind == "torch.export":
         extra = {METADATA_NAME: ""}
         try:
@@ -330,6 +362,35 @@ def load_model_file(path: str | os.PathLike, device: str | torch.device = "cpu")
                          "re-export it") from None
     module.eval()
     return LoadedModel(module, kind, _parse_meta(extra[METADATA_NAME]), device, module=module)
+
+
+def _read_metadata(path: Path) -> dict:
+    """The ``gi_bench.json`` record of a program file, read from the zip without loading the program."""
+    try:
+        with zipfile.ZipFile(path) as zf:
+            for name in zf.namelist():
+                if name.endswith(f"extra/{METADATA_NAME}"):
+                    return _parse_meta(zf.read(name))
+    except (zipfile.BadZipFile, OSError):
+        pass
+    return {}
+
+
+def _import_requirements(path: Path) -> None:
+    """Import the modules a program's custom operators live in (its record's ``requires``) before loading it:
+    torch resolves ``torch.ops.gi_bench.*`` calls while it loads. Only gi_bench modules are imported."""
+    import importlib
+
+    for module in _read_metadata(path).get("requires") or ():
+        if not isinstance(module, str) or not (module == "gi_bench" or module.startswith("gi_bench.")):
+            raise UsageError(f"{str(path)!r} asks to import {module!r} before loading; only gi_bench modules are "
+                             "imported, so re-export the model with gi-bench export")
+        try:
+            importlib.import_module(module)
+        except ImportError as exc:
+            raise UsageError(f"{str(path)!r} calls custom operators of {module!r}, which cannot be imported "
+                             f"({_first_line(exc)}); install a gi-bench version that has it, or re-export the "
+                             "model with this one") from None
 
 
 def _parse_meta(text) -> dict:

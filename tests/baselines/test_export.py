@@ -2,9 +2,13 @@
 
 What exports (torch 2.13): constant -> torch.export, identical predictions; renderformer -> TorchScript
 (torch.export specialises M in the decode chunk loop), equal within float32 tolerance at N and M other than
-the traced ones, including M above the checkpoint's query_chunk; lte -> refused with the reason."""
+the traced ones, including M above the checkpoint's query_chunk; lte -> TorchScript calling the gi_bench::*
+operators of gi_bench.baselines.lte.ops (loadable in a fresh process), equal to the checkpoint at other N and M
+and in `gi-bench evaluate`; a model whose trace freezes a count is refused with the reason."""
 
 from __future__ import annotations
+
+from pathlib import Path
 
 import pytest
 import torch
@@ -86,18 +90,117 @@ def test_renderformer_exports_dynamic_in_n_and_m(tmp_path):
         torch.testing.assert_close(loaded(scene, queries), want, rtol=1e-4, atol=1e-5)
 
 
+LTE_CHUNKED = {**LTE_SMALL, "query_chunk": 64}
+LTE_TOL = dict(rtol=1e-5, atol=1e-6)  # float32 rounding: decode chunking may change the last bit
+SHIPPED_LTE = Path(__file__).resolve().parents[2] / "checkpoints" / "lte-tiny" / "model.pt"
+
+
+def test_lte_exports_as_a_program_dynamic_in_n_and_m_calling_the_gi_bench_operators(tmp_path):
+    ckpt = _checkpoint(tmp_path / "lte.pt", "lte", "tiny", LTE_CHUNKED)
+    out = tmp_path / "lte.pt2"
+    report = export_model(ckpt, out, example_sizes=(400, 24))
+    assert report.method in ("torch.export", "torchscript")
+    if report.method == "torchscript":
+        assert "torch.export" in report.fallback_reason
+    assert report.metadata["requires"] == ["gi_bench.baselines.lte.ops"]
+    assert any(m > LTE_CHUNKED["query_chunk"] for _, m in report.checked_sizes)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["lte.pt", "lte.pt2"]  # no temporaries
+    loaded = load_model_file(out)
+    assert loaded.metadata["method"] == report.method and loaded.metadata["requires"] == report.metadata["requires"]
+    if loaded.kind == "torchscript":
+        kinds = {n.kind() for n in loaded.module.inlined_graph.nodes()}
+        assert {"gi_bench::sample_centres", "gi_bench::knn", "gi_bench::patch_layout"} <= kinds
+    model, _ = load_checkpoint(ckpt)
+    # neither the traced size nor one chunk; fewer anchors than decoder_k; one scene point; no queries
+    for n, m in [(650, 3 * LTE_CHUNKED["query_chunk"] + 1), (37, 5), (9, 4), (1, 3), (50, 0)]:
+        scene, queries = example_inputs(n, m, seed=n)
+        with torch.no_grad():
+            want = model(scene, queries)
+        torch.testing.assert_close(loaded(scene, queries), want, **LTE_TOL)
+
+
 @pytest.mark.slow
-def test_lte_export_is_refused_with_the_reason(tmp_path):
+def test_an_lte_program_loads_in_a_fresh_process_and_names_what_it_needs(tmp_path):
+    import subprocess
+    import sys
+
+    ckpt = _checkpoint(tmp_path / "lte.pt", "lte", "tiny", LTE_CHUNKED)
+    out = tmp_path / "lte.pt2"
+    export_model(ckpt, out, example_sizes=(300, 16))
+    code = ("import sys, torch\nfrom gi_bench.baselines.export import example_inputs, load_model_file\n"
+            "assert 'gi_bench.baselines.lte.ops' not in sys.modules\n"
+            f"m = load_model_file({str(out)!r})\nprint(tuple(m(*example_inputs(450, 7, seed=3)).shape))")
+    run = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert run.returncode == 0, run.stderr[-2000:]
+    assert run.stdout.strip().splitlines()[-1] == "(7, 3)"
+
+
+def _program_with_record(path, record):
+    import json
+
+    class Twice(torch.nn.Module):
+        def forward(self, scene_points, query_points):
+            return query_points[:, :3] * 2
+
+    torch.jit.save(torch.jit.script(Twice()), str(path), _extra_files={"gi_bench.json": json.dumps(record)})
+    return path
+
+
+def test_a_program_whose_operators_cannot_be_imported_is_one_clear_line(tmp_path):
+    fine = load_model_file(_program_with_record(tmp_path / "a.pt", {"requires": ["gi_bench.baselines.lte.ops"]}))
+    assert fine(*example_inputs(4, 2)).shape == (2, 3)
+    missing = _program_with_record(tmp_path / "b.pt", {"requires": ["gi_bench.no_such_ops"]})
+    with pytest.raises(UsageError, match="custom operators of 'gi_bench.no_such_ops', which cannot be imported") as err:
+        load_model_file(missing)
+    assert "\n" not in str(err.value)
+    foreign = _program_with_record(tmp_path / "c.pt", {"requires": ["os"]})
+    with pytest.raises(UsageError, match="only gi_bench modules are imported"):
+        load_model_file(foreign)
+
+
+def test_a_model_whose_counts_a_trace_would_freeze_is_refused_with_the_reason(tmp_path, monkeypatch):
+    from gi_bench.baselines.lte import grouping
+    from gi_bench.baselines.lte.sampling import centre_count, sample_indices
+
     ckpt = _checkpoint(tmp_path / "lte.pt", "lte", "tiny", LTE_SMALL)
+    # the centre count in plain Python again (not the gi_bench::sample_centres operator): data-dependent
+    monkeypatch.setattr(grouping.ops, "sample_centres",
+                        lambda xyz, ratio, sampler, fps_max: sample_indices(xyz, centre_count(ratio, xyz.shape[0]),
+                                                                            sampler, fps_max))
     out = tmp_path / "lte.pt2"
     with pytest.raises(UsageError, match="cannot export model 'lte': torch.export.*torchscript") as err:
         export_model(ckpt, out, example_sizes=(256, 32))
     assert "checkpoint itself" in str(err.value) and "\n" not in str(err.value)
     assert not out.exists() and sorted(p.name for p in tmp_path.iterdir()) == ["lte.pt"]
-    # the checkpoint is the model file instead
-    loaded = load_model_file(ckpt)
+    loaded = load_model_file(ckpt)  # the checkpoint is the model file instead
     scene, queries = example_inputs(256, 9)
     assert loaded(scene, queries).shape == (9, 3)
+
+
+@pytest.mark.slow
+def test_the_shipped_lte_checkpoint_exports_and_evaluates_like_the_checkpoint(tmp_path, tiny_data):
+    import numpy as np
+    import pyarrow.parquet as pq
+
+    from gi_bench.benchmark.evaluate import EvaluateConfig, run_evaluate
+
+    out = tmp_path / "lte.pt2"
+    report = export_model(SHIPPED_LTE, out, example_sizes=(1000, 64))
+    loaded = load_model_file(out)
+    model, _ = load_checkpoint(SHIPPED_LTE)
+    scene, queries = example_inputs(1500, 200, seed=5)
+    with torch.no_grad():
+        want = model(scene, queries)
+    torch.testing.assert_close(loaded(scene, queries), want, **LTE_TOL)
+    preds = {}
+    for name, path in [("program", out), ("checkpoint", SHIPPED_LTE)]:
+        run_evaluate(EvaluateConfig(model=str(path), data=tiny_data, out=tmp_path / name, split="test", score=False,
+                                    images=False, progress=False))
+        t = pq.read_table(tmp_path / name / "predictions.parquet").sort_by([("scene_id", "ascending"),
+                                                                            ("query_id", "ascending")])
+        preds[name] = np.stack([t["irradiance_" + c].to_numpy() for c in "rgb"], 1)
+    assert report.method in ("torch.export", "torchscript") and len(preds["program"]) > 0
+    np.testing.assert_allclose(preds["program"], preds["checkpoint"], **LTE_TOL)
 
 
 def test_corrupt_or_foreign_checkpoints_are_refused(tmp_path):

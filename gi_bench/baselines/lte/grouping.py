@@ -11,12 +11,11 @@ features always take part.
 
 from __future__ import annotations
 
-import math
-
 import torch
 from torch import nn
 
-from gi_bench.baselines.lte.sampling import knn, sample_indices
+from gi_bench.baselines.lte import ops
+from gi_bench.baselines.lte.sampling import centre_count, knn
 
 
 class GroupingStage(nn.Module):
@@ -33,11 +32,12 @@ class GroupingStage(nn.Module):
         )
 
     def num_centres(self, n: int) -> int:
-        return max(1, math.ceil(self.ratio * n))
+        return centre_count(self.ratio, n)
 
     def forward(self, xyz: torch.Tensor, feat: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         with torch.no_grad():  # sampling and neighbour search are index computations: no gradient
-            centres_index = sample_indices(xyz, self.num_centres(xyz.shape[0]), self.sampler, self.fps_max_points)
+            # one operator call (gi_bench::sample_centres): the centre count and the sampler's loop are data-dependent
+            centres_index = ops.sample_centres(xyz, self.ratio, self.sampler, self.fps_max_points)
             centres = xyz[centres_index]
             neighbours = knn(centres, xyz, self.k, self.knn_chunk)  # [S, k']
         rel = xyz[neighbours] - centres[:, None, :]  # [S, k', 3]

@@ -126,8 +126,11 @@ class LightTransportEmbedding(nn.Module):
                                                                                                  strict=True)]
 
     def encode(self, scene_points: torch.Tensor) -> EncodedScene:
-        """[N, 12] scene points -> `EncodedScene` (anchors [A, 3], features [A, C])."""
-        return self.encode_batch([scene_points])[0]
+        """[N, 12] scene points -> `EncodedScene` (anchors [A, 3], features [A, C]); equal to
+        ``encode_batch([scene_points])[0]``, by the one-cloud path of the U-Net, whose only data-dependent steps are
+        the operators of `gi_bench.baselines.lte.ops` (so a single-scene program can be traced or exported)."""
+        xyz, feat, center, scale = self._group(scene_points)
+        return EncodedScene(anchors=xyz, features=self.encoder(xyz, feat), center=center, scale=scale)
 
     def decode(self, encoded: EncodedScene, query_points: torch.Tensor) -> torch.Tensor:
         """`EncodedScene`, [M, 9] query points -> [M, 3] irradiance (W·m⁻², >= 0)."""

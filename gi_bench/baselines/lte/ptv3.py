@@ -20,6 +20,8 @@ code bits, and attention patches are cut per cloud.
   cell of the level's grid >> l) become one point: features max-pooled after Linear, positions
   averaged, codes shifted; then LayerNorm + GELU. Unpooling adds the coarse features (after
   Linear + LN + GELU) to the skip features of the finer level (after their own Linear + LN + GELU).
+- Data-dependent index steps (voxel grid, serialization codes, patch layouts, neighbour tables, pooling
+  cells) are the registered operators of `ops`, so a one-cloud forward (``offsets=None``) can be traced.
 - Stem: Linear + LayerNorm + GELU (PTv3 uses a 5x5x5 sparse conv stem; here the grouping stages
   in front have already aggregated each anchor's neighbourhood).
 """
@@ -33,8 +35,9 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
+from gi_bench.baselines.lte import ops
 from gi_bench.baselines.lte.config import LTEConfig
-from gi_bench.baselines.lte.serialization import CODE_BITS, DEPTH, encode
+from gi_bench.baselines.lte.serialization import CODE_BITS, DEPTH
 from gi_bench.baselines.lte.sparse_conv import NeighbourTable, SubMConv3d, build_neighbour_table
 
 
@@ -58,25 +61,34 @@ class PointLevel:
         self._sorted = [torch.argsort(key_base | c, stable=True) for c in self.codes]
 
     @property
-    def counts(self) -> torch.Tensor:
-        return torch.bincount(self.batch, minlength=self.num_clouds)
-
-    @property
     def table(self) -> NeighbourTable:
         if self._table is None:
             self._table = build_neighbour_table(self.batch, self.grid)
         return self._table
 
     def patches(self, order_index: int, patch_size: int) -> tuple[torch.Tensor, torch.Tensor | None]:
-        """[P, K] point index of each patch slot (-1 = padding) and the [P, K] validity mask (None if full)."""
+        """[P, K] point index of each patch slot (-1 = padding) and the [P, K] validity mask (None if full, except
+        while a program is traced or exported: whether a slot is padding depends on the data, and attention with
+        an all-true mask is bit-identical to no mask on CPU, so a program always takes the masked path)."""
         key = (order_index % len(self.orders), patch_size)
         if key not in self._patches:
-            self._patches[key] = _patch_layout(self._sorted[key[0]], self.counts, patch_size)
+            index, valid = ops.patch_layout(self._sorted[key[0]], self.batch, self.num_clouds, patch_size)
+            if not _capturing() and bool(valid.all()):
+                valid = None
+            self._patches[key] = (index, valid)
         return self._patches[key]
 
 
-def _patch_layout(order: torch.Tensor, counts: torch.Tensor, patch_size: int):
+def _capturing() -> bool:
+    """True while torch.jit.trace, torch.export or torch.compile records the model (no data-dependent branches)."""
+    return torch.jit.is_tracing() or torch.compiler.is_compiling() or torch.compiler.is_exporting()
+
+
+def patch_layout_impl(order: torch.Tensor, batch: torch.Tensor, num_clouds: int,
+                      patch_size: int) -> tuple[torch.Tensor, torch.Tensor]:
+    """Eager ``gi_bench::patch_layout``: cut each cloud's points (in `order`) into patches of K slots."""
     device = order.device
+    counts = torch.bincount(batch, minlength=num_clouds)
     k = max(1, min(patch_size, int(counts.max())))
     per_cloud = (counts + k - 1) // k
     patch_start = torch.cumsum(per_cloud, 0) - per_cloud
@@ -88,19 +100,38 @@ def _patch_layout(order: torch.Tensor, counts: torch.Tensor, patch_size: int):
     index = torch.full((total * k,), -1, dtype=torch.long, device=device)
     index[slot] = order
     index = index.view(total, k)
-    valid = index >= 0
-    return index, (None if bool(valid.all()) else valid)
+    return index, index >= 0  # always a mask (an operator's outputs are tensors); `PointLevel.patches` decides
 
 
 def make_level(coord, grid, batch, num_clouds, orders, codes=None, shuffle=False) -> PointLevel:
     """A `PointLevel`; `codes` [O, N] in `orders`' order are computed from `grid` when not given."""
     if codes is None:
-        codes = torch.stack([encode(grid, o) for o in orders])
+        codes = ops.serialize(grid, ",".join(orders))
     orders = list(orders)
     if shuffle and len(orders) > 1:
         perm = torch.randperm(len(orders)).tolist()
         orders, codes = [orders[i] for i in perm], codes[perm]
     return PointLevel(coord=coord, grid=grid, batch=batch, num_clouds=num_clouds, codes=codes, orders=orders)
+
+
+def pool_cells_impl(key: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    """Eager ``gi_bench::pool_cells``: (cell of each point [N], points per cell [C], first point of each cell [C]),
+    cells in increasing key order."""
+    _, cluster, counts = torch.unique(key, sorted=True, return_inverse=True, return_counts=True)
+    head = torch.argsort(cluster, stable=True)[torch.cumsum(counts, 0) - counts]
+    return cluster, counts, head
+
+
+def grid_coordinates_impl(coord: torch.Tensor, batch: torch.Tensor, num_clouds: int, grid_size: float) -> torch.Tensor:
+    """Eager ``gi_bench::grid_coordinates``: [N, 3] positions -> [N, 3] int64 voxel coordinates from each cloud's
+    own minimum corner; ValueError if a cloud spans 2^16 cells or more."""
+    low = coord.new_full((num_clouds, 3), float("inf")).scatter_reduce(
+        0, batch[:, None].expand(-1, 3), coord, "amin", include_self=True)
+    grid = torch.floor((coord - low[batch]) / grid_size).long()
+    if grid.numel() and int(grid.max()) >= 1 << DEPTH:
+        raise ValueError(f"a point cloud spans more than {1 << DEPTH} cells of grid_size "
+                         f"{grid_size}; normalize positions or raise grid_size")
+    return grid
 
 
 # ---------------------------------------------------------------------------------------------- layers
@@ -179,9 +210,8 @@ class SerializedPooling(nn.Module):
     def forward(self, feat: torch.Tensor, level: PointLevel, shuffle: bool):
         shift = 3 * self.depth
         key = (level.batch << CODE_BITS) | (level.codes[0] >> shift)  # every order's prefix: same cells
-        _, cluster, counts = torch.unique(key, sorted=True, return_inverse=True, return_counts=True)
+        cluster, counts, head = ops.pool_cells(key)
         m = counts.shape[0]
-        head = torch.argsort(cluster, stable=True)[torch.cumsum(counts, 0) - counts]  # first point per cell
         coord = level.coord.new_zeros(m, 3).index_add(0, cluster, level.coord) / counts[:, None].to(level.coord.dtype)
         x = self.proj(feat)
         pooled = x.new_zeros(m, x.shape[1]).scatter_reduce(0, cluster[:, None].expand_as(x), x, "amax",
@@ -249,22 +279,22 @@ class PointTransformerV3(nn.Module):
 
     def grid_coordinates(self, coord: torch.Tensor, batch: torch.Tensor, num_clouds: int) -> torch.Tensor:
         """[N, 3] positions -> [N, 3] int64 voxel coordinates from each cloud's own minimum corner."""
-        low = coord.new_full((num_clouds, 3), float("inf")).scatter_reduce(
-            0, batch[:, None].expand(-1, 3), coord, "amin", include_self=True)
-        grid = torch.floor((coord - low[batch]) / self.config.grid_size).long()
-        if grid.numel() and int(grid.max()) >= 1 << DEPTH:
-            raise ValueError(f"a point cloud spans more than {1 << DEPTH} cells of grid_size "
-                             f"{self.config.grid_size}; normalize positions or raise grid_size")
-        return grid
+        return ops.grid_coordinates(coord, batch, num_clouds, float(self.config.grid_size))
 
-    def forward(self, coord: torch.Tensor, feat: torch.Tensor, offsets: torch.Tensor) -> torch.Tensor:
-        offsets = offsets.to(device=coord.device, dtype=torch.long)
-        counts = torch.diff(offsets, prepend=offsets.new_zeros(1))
-        if offsets.ndim != 1 or offsets.numel() == 0 or bool((counts <= 0).any()) or int(offsets[-1]) != len(coord):
-            raise ValueError(f"offsets must be increasing cumulative cloud ends ending at {len(coord)} with no "
-                             f"empty cloud, got {offsets.tolist()}")
-        num_clouds = offsets.numel()
-        batch = torch.repeat_interleave(torch.arange(num_clouds, device=coord.device), counts)
+    def forward(self, coord: torch.Tensor, feat: torch.Tensor, offsets: torch.Tensor | None = None) -> torch.Tensor:
+        """`offsets` None: one cloud (no data-dependent checks, the path a single-scene program takes)."""
+        if offsets is None:
+            num_clouds = 1
+            batch = torch.zeros_like(coord[:, 0], dtype=torch.long)
+        else:
+            offsets = offsets.to(device=coord.device, dtype=torch.long)
+            counts = torch.diff(offsets, prepend=offsets.new_zeros(1))
+            if (offsets.ndim != 1 or offsets.numel() == 0 or bool((counts <= 0).any())
+                    or int(offsets[-1]) != len(coord)):
+                raise ValueError(f"offsets must be increasing cumulative cloud ends ending at {len(coord)} with no "
+                                 f"empty cloud, got {offsets.tolist()}")
+            num_clouds = offsets.numel()
+            batch = torch.repeat_interleave(torch.arange(num_clouds, device=coord.device), counts)
         shuffle = self.training and self.config.shuffle_orders
         level = make_level(coord, self.grid_coordinates(coord, batch, num_clouds), batch, num_clouds,
                            self.config.orders, shuffle=shuffle)

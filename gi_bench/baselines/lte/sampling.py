@@ -10,13 +10,16 @@
   almost as evenly as FPS, and is order-independent except for ties.
 - `sample_indices(xyz, n, sampler, fps_max_points)`: "fps", "voxel", or "auto" = FPS while N <=
   `fps_max_points`, else voxel-grid sampling (this keeps the model linear in N for large scenes).
-- `knn(queries, points, k, chunk)`: exact brute-force k nearest neighbours by `torch.cdist` + `topk`
+- `knn(queries, points, k, chunk)` (the registered operator ``gi_bench::knn``, running `knn_search`):
+  exact brute-force k nearest neighbours by `torch.cdist` + `topk`
   in row chunks, so memory is O(chunk·N) whatever the number of queries. k > N is clamped to N.
   Its compute is O(M·N) (a spatial index would make it O(M log N)); on a GPU at the published sizes
   (20k points, 2M queries against 5k anchors) it is a small part of the cost.
 """
 
 from __future__ import annotations
+
+import math
 
 import torch
 
@@ -89,6 +92,11 @@ def voxel_grid_sampling(xyz: torch.Tensor, n: int, iterations: int = 30) -> torc
         keep = torch.linspace(0, voxels - 1, n, device=xyz.device).round().long()
         chosen = chosen[along[keep]]
     return chosen
+
+
+def centre_count(ratio: float, n: int) -> int:
+    """Centres of a grouping stage of sample ratio `ratio` on `n` points: max(1, ceil(ratio · n))."""
+    return max(1, math.ceil(ratio * n))
 
 
 def sample_indices(xyz: torch.Tensor, n: int, sampler: str = "auto", fps_max_points: int = 32768) -> torch.Tensor:
@@ -206,7 +214,7 @@ def grid_knn(queries: torch.Tensor, points: torch.Tensor, k: int, rounds: int = 
     return result
 
 
-def knn(queries: torch.Tensor, points: torch.Tensor, k: int, chunk: int = 4096) -> torch.Tensor:
+def knn_search(queries: torch.Tensor, points: torch.Tensor, k: int, chunk: int = 4096) -> torch.Tensor:
     """[M, 3] queries, [N, 3] points -> [M, min(k, N)] int64 indices of the exact nearest points, nearest first.
 
     Small searches (N <= `BRUTE_FORCE_POINTS` or M·N <= `BRUTE_FORCE_PAIRS`) use `brute_force_knn` (chunks
@@ -218,3 +226,11 @@ def knn(queries: torch.Tensor, points: torch.Tensor, k: int, chunk: int = 4096) 
     if points.shape[0] <= BRUTE_FORCE_POINTS or queries.shape[0] * points.shape[0] <= BRUTE_FORCE_PAIRS:
         return brute_force_knn(queries, points, k, chunk)
     return grid_knn(queries, points, k)
+
+
+def knn(queries: torch.Tensor, points: torch.Tensor, k: int, chunk: int = 4096) -> torch.Tensor:
+    """`knn_search` through the registered operator ``gi_bench::knn`` (`ops`), so that a traced or exported
+    model records one call instead of the search's data-dependent steps. Same arguments and result."""
+    from gi_bench.baselines.lte import ops  # ops imports this module's functions lazily: no cycle at import
+
+    return ops.knn(queries, points, int(k), int(chunk))

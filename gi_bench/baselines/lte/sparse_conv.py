@@ -45,7 +45,16 @@ class NeighbourTable:
 
 
 def build_neighbour_table(batch: torch.Tensor, grid: torch.Tensor) -> NeighbourTable:
-    """The `NeighbourTable` of points with cloud index `batch` [N] and grid coordinates `grid` [N, 3]."""
+    """The `NeighbourTable` of points with cloud index `batch` [N] and grid coordinates `grid` [N, 3], from the
+    operator ``gi_bench::neighbour_table`` (the voxel count is data-dependent, see `ops`)."""
+    from gi_bench.baselines.lte import ops
+
+    inverse, counts, neighbours = ops.neighbour_table(batch, grid)
+    return NeighbourTable(inverse=inverse, counts=counts, neighbours=neighbours)
+
+
+def neighbour_table_tensors(batch: torch.Tensor, grid: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    """(inverse [N], counts [V], neighbours [V, 27]) of `NeighbourTable`, computed eagerly."""
     keys = voxel_keys(batch, grid)
     unique, inverse, counts = torch.unique(keys, sorted=True, return_inverse=True, return_counts=True)
     # One representative point per voxel gives the voxel's cloud and coordinates.
@@ -61,7 +70,7 @@ def build_neighbour_table(batch: torch.Tensor, grid: torch.Tensor) -> NeighbourT
         pos = torch.searchsorted(unique, k).clamp(max=unique.shape[0] - 1)
         found = inside & (unique[pos] == k)
         columns.append(torch.where(found, pos, torch.full_like(pos, -1)))
-    return NeighbourTable(inverse=inverse, counts=counts, neighbours=torch.stack(columns, 1))
+    return inverse, counts, torch.stack(columns, 1)
 
 
 class SubMConv3d(nn.Module):
@@ -82,9 +91,10 @@ class SubMConv3d(nn.Module):
         voxels = table.num_voxels
         vfeat = torch.zeros(voxels, self.in_channels, dtype=feat.dtype, device=feat.device)
         vfeat = vfeat.index_add(0, table.inverse, feat) / table.counts[:, None].to(feat.dtype)
-        # A zero row at index V stands for every empty neighbour, so one gather serves all offsets.
-        padded = torch.cat([vfeat, vfeat.new_zeros(1, self.in_channels)])
-        rows = torch.where(table.neighbours >= 0, table.neighbours, torch.full_like(table.neighbours, voxels))
+        # A zero row in front stands for every empty neighbour (-1 + 1 = 0), so one gather serves all offsets; a
+        # shift rather than a row at index V keeps V out of the values, so a traced program stays valid at any V.
+        padded = torch.cat([vfeat.new_zeros(1, self.in_channels), vfeat])
+        rows = table.neighbours + 1
         out = vfeat.new_zeros(voxels, self.out_channels)
         for o in range(27):  # 27 small matmuls keep memory at O(V·C) instead of O(27·V·C)
             out = out + padded[rows[:, o]] @ self.weight[o]
