@@ -350,6 +350,9 @@ def _add_train_parser(sub) -> None:
     p.add_argument("--no-amp", action="store_true", help="train in fp32 on CUDA too (default: bf16 autocast)")
     p.add_argument("--include-views", action="store_true",
                    help="also draw training queries from the view raster rows (default: surface queries only)")
+    p.add_argument("--augment", default="none", choices=["none", "rigid"],
+                   help="training-data augmentation: rigid moves each training scene by a random rotation about +Z "
+                        "and mirror (irradiance unchanged; validation never augments) (none)")
     p.set_defaults(func=cmd_train)
 
 
@@ -475,7 +478,7 @@ def cmd_train(args: argparse.Namespace) -> int:
         val_every=args.val_every, val_queries_per_scene=args.val_queries, checkpoint_every=args.checkpoint_every,
         log_every=args.log_every, seed=args.seed, device=args.device, amp=not args.no_amp, resume=args.resume,
         overwrite=args.overwrite, stop_after=args.stop_after, num_workers=args.num_workers, log_csv=args.log_csv,
-        include_views=args.include_views,
+        include_views=args.include_views, augment=args.augment,
         command=shlex.join([PROG, *argv]),
     )
     dist_info = detect_distributed()

@@ -16,6 +16,20 @@ Training, as published for the light transport embedding:
 - `scenes_per_step` scenes (global, over all ranks) × `queries_per_scene` queries per step,
   drawn by `gi_bench.dataset.torch_data.TrainBatches` as a pure function of (seed, step).
 
+Augmentation (`augment`, ``gi-bench train --augment``), on the training path only (validation and the
+best-constant baseline never augment):
+
+- ``"none"`` (default): the batches reach the model exactly as `TrainBatches` reads them;
+- ``"rigid"``: each scene of a step (scene points and that scene's query chunk alike) is moved by a
+  random rigid motion that leaves irradiance unchanged, so the targets are kept: a rotation about the
+  up axis (+Z) by an angle uniform in [0, 2π), preceded with probability 1/2 by the mirror x -> −x (a
+  reflection of the whole scene is a physical symmetry of light transport). Positions (columns 0:3)
+  and normals (3:6) are transformed, albedo and emission are not. The motion fixes the centre of the
+  scene points' xy bounding box, so coordinates stay where they were; a random translation is left out
+  on purpose, since every model normalises positions by the scene's box (centre and half-extent) and
+  would cancel it. The motion is a pure function of (seed, step, slot of the scene in the step), see
+  `rigid_motion`, so it is the same for any number of ranks and after a resume.
+
 Exact resume: the data of a step depends only on (seed, step), the global torch RNG is reseeded
 from (seed, step, rank) before each step, and the checkpoint holds the optimizer state and the
 step (the learning rate is a pure function of the step). So continuing from the checkpoint of
@@ -54,7 +68,13 @@ from gi_bench.errors import GiBenchError, UsageError
 LOG_COLUMNS = ("step", "lr", "train_loss", "grad_norm", "val_loss", "val_psnr_log1p", "wall_s")
 # Fields that decide the weights: a resumed run must use the checkpoint's values.
 _RESUME_FIELDS = ("model", "preset", "model_overrides", "steps", "lr", "min_lr", "warmup_steps", "weight_decay",
-                  "betas", "grad_clip", "scenes_per_step", "queries_per_scene", "seed", "amp", "include_views")
+                  "betas", "grad_clip", "scenes_per_step", "queries_per_scene", "seed", "amp", "include_views",
+                  "augment")
+# What a checkpoint written before a field existed was trained with (its weights_key lacks the field).
+_RESUME_DEFAULTS = {"augment": "none"}
+AUGMENTATIONS = ("none", "rigid")
+# Seed-stream word of the augmentation draws, apart from torch_data's scene / query / eval streams (0, 1, 2).
+_STREAM_AUGMENT = 0x617567
 
 
 @dataclass
@@ -88,6 +108,7 @@ class TrainConfig:
     num_workers: int = 0  # DataLoader worker processes reading scenes ahead
     cache_scenes: int = 4
     include_views: bool = False  # also train on the view raster queries (see gi_bench.dataset.torch_data)
+    augment: str = "none"  # one of AUGMENTATIONS: "rigid" moves each training scene rigidly (module docstring)
     log_csv: str | None = None
     command: str | None = None  # the command line, recorded in the checkpoint
     progress: bool | None = None  # None: a bar when stderr is a terminal
@@ -131,6 +152,8 @@ class TrainConfig:
             p.append(f"min_lr ({self.min_lr}) must not exceed lr ({self.lr})")
         if len(self.betas) != 2 or not all(0 <= b < 1 for b in self.betas):
             p.append(f"betas must be two numbers in [0, 1), got {self.betas!r}")
+        if self.augment not in AUGMENTATIONS:
+            p.append(f"augment must be one of {', '.join(AUGMENTATIONS)}, got {self.augment!r}")
         if self.device not in ("auto", "cpu", "cuda"):
             p.append(f"device must be auto, cpu or cuda, got {self.device!r}")
         if self.resume and self.overwrite:
@@ -388,7 +411,7 @@ def _resume_state(config: TrainConfig, data_identity: dict) -> dict:
     if not isinstance(resume, dict) or "optimizer" not in resume:
         raise UsageError(f"--resume: {config.out!r} holds no resume state (a released model file); "
                          "resume from the training checkpoint, or start a new run with --overwrite")
-    saved = resume.get("weights_key", {})
+    saved = {**_RESUME_DEFAULTS, **resume.get("weights_key", {})}
     mine = config.weights_key()
     diff = [f"{k}={saved.get(k)!r} (now {mine[k]!r})" for k in mine if saved.get(k) != mine[k]]
     if diff:
@@ -514,7 +537,10 @@ def train(config: TrainConfig, dist_info: _Dist | None = None) -> TrainResult:
             torch.manual_seed(hash_seed(config.seed, step, dist_info.rank))
             optimizer.zero_grad(set_to_none=True)
             total = torch.zeros((), dtype=torch.float64, device=device)
+            slots = batches.slots(step)
             for i, sb in enumerate(batch):
+                if config.augment == "rigid":
+                    sb = augment_rigid(sb, rigid_motion(config.seed, step, slots[i]))
                 sb = sb.to(device)
                 sync = contextlib.nullcontext() if (net is model or i == len(batch) - 1) else net.no_sync()
                 with sync:
@@ -585,6 +611,49 @@ def _identity(batch):
     return batch
 
 
+def rigid_motion(seed: int, step: int, slot: int):
+    """The orthogonal 3×3 matrix M = R_z(θ)·diag(±1, 1, 1) (float64 numpy) of `augment="rigid"` for scene slot
+    `slot` of global step `step`: θ uniform in [0, 2π), the mirror x -> −x with probability 1/2 (det M = −1).
+    A pure function of (seed, step, slot)."""
+    import numpy as np
+
+    rng = np.random.default_rng(np.random.SeedSequence([int(seed), _STREAM_AUGMENT, int(step), int(slot)]))
+    angle = rng.uniform(0.0, 2.0 * math.pi)
+    mirror = rng.random() < 0.5
+    c, s = math.cos(angle), math.sin(angle)
+    rotation = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+    return rotation @ np.diag([-1.0 if mirror else 1.0, 1.0, 1.0])
+
+
+def augment_rigid(sb, matrix):
+    """`sb` (a `SceneBatch`) moved by the orthogonal `matrix` M [3, 3] about the centre c of the xy bounding box of
+    its (finite) scene point positions (z of c is 0): p -> c + M·(p − c), n -> M·n for the scene points and the
+    queries alike; other columns, targets and ids are kept. New tensors (the input shares memory with the scene
+    cache); computed in float64 with elementwise products only, so the result is bit-reproducible."""
+    import torch
+
+    from gi_bench.dataset.torch_data import SceneBatch
+
+    m = torch.as_tensor(matrix, dtype=torch.float64)
+    if m.shape != (3, 3):
+        raise ValueError(f"augment_rigid needs a 3x3 matrix, got shape {tuple(m.shape)}")
+    xy = sb.scene_points[:, :2].double()
+    xy = xy[torch.isfinite(xy).all(dim=1)]
+    pivot = torch.zeros(3, dtype=torch.float64)
+    if len(xy):
+        pivot[:2] = (xy.amin(dim=0) + xy.amax(dim=0)) / 2
+
+    def move(x):
+        out = x.clone()
+        p = x[:, 0:3].double() - pivot
+        n = x[:, 3:6].double()
+        out[:, 0:3] = ((p[:, None, :] * m).sum(dim=-1) + pivot).to(x.dtype)  # [k, 3]: Σ_j M_ij p_j
+        out[:, 3:6] = (n[:, None, :] * m).sum(dim=-1).to(x.dtype)
+        return out
+
+    return SceneBatch(sb.scene_id, move(sb.scene_points), move(sb.queries), sb.target, sb.query_id)
+
+
 def hash_seed(*words: int) -> int:
     """A 63-bit seed from integers (stable across processes and Python versions, unlike hash())."""
     import numpy as np
@@ -610,6 +679,7 @@ def _training_record(config: TrainConfig, train_info, step: int, wall_s: float, 
         "model": config.model,
         "preset": config.preset,
         "seed": config.seed,
+        "augment": config.augment,
         "steps": step,
         "target_steps": config.steps,
         "complete": step >= config.steps,
