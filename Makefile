@@ -37,8 +37,11 @@ $(STAMP): pyproject.toml
 demo: install
 	$(BIN)/gi-bench demo --out demo-data
 
+# The suite runs on every core (pytest-xdist, one test file per worker so module fixtures are built once);
+# PYTEST_WORKERS=0 runs it in this process.
+PYTEST_WORKERS ?= auto
 test: install browser
-	$(BIN)/python -m pytest -q
+	$(BIN)/python -m pytest -q -n $(PYTEST_WORKERS) --dist loadfile
 
 lint: install
 	$(BIN)/ruff check .

@@ -74,17 +74,27 @@ _TINY_DATASET: dict[str, Path] = {}
 
 def tiny_dataset(tmp_path_factory) -> Path:
     """A real ``gi-bench generate --preset tiny`` dataset (2 train, 1 val, 1 test scene, with ground truth),
-    made once per test session whichever module asks first (10-150 s depending on the machine's load).
+    made once per test session whichever module asks first (10-150 s depending on the machine's load); under
+    pytest-xdist the workers share one copy (the first generates it under a file lock, the others wait).
     Read-only for the tests. GI_BENCH_TEST_TINY_DATASET may name an existing one to skip generation."""
     if "root" not in _TINY_DATASET:
         given = os.environ.get("GI_BENCH_TEST_TINY_DATASET")
         if given:
             root = Path(given)
         else:
+            from filelock import FileLock
+
             from gi_bench.dataset.generate import GenerateConfig, generate_dataset
 
-            root = tmp_path_factory.mktemp("tiny-dataset") / "data"
-            generate_dataset(GenerateConfig(out=root, preset="tiny", seed=0))
+            if os.environ.get("PYTEST_XDIST_WORKER"):
+                shared = tmp_path_factory.getbasetemp().parent / "tiny-dataset"  # this session's, all workers
+                shared.mkdir(exist_ok=True)
+            else:
+                shared = tmp_path_factory.mktemp("tiny-dataset")
+            root = shared / "data"
+            with FileLock(str(shared / ".lock")):
+                if not (root / "manifest.json").is_file():
+                    generate_dataset(GenerateConfig(out=root, preset="tiny", seed=0))
         _TINY_DATASET["root"] = root
     return _TINY_DATASET["root"]
 
