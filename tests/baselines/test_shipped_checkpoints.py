@@ -19,11 +19,9 @@ from gi_bench.benchmark.scaling import synthetic_scene  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[2] / "checkpoints"
 SHIPPED = {"lte-tiny": "lte", "renderformer-tiny": "renderformer"}
-# Whether the checkpoint's recorded validation score beats the best constant. The shipped
-# RenderFormer `tiny` does not: trained on the 2 training scenes of a 4-scene `small` dataset it
-# fits them (train loss 0.20) and generalises worse than a constant to the unseen val scene
-# (README, "Shipped checkpoints"); retrain on more scenes and flip this when it does.
-BEATS_CONSTANT = {"lte-tiny": True, "renderformer-tiny": False}
+# Whether the checkpoint's recorded validation score beats the best constant (README, "Shipped checkpoints").
+# Both do on the val scene. (On the one test scene only RenderFormer does; the README gives those scores too.)
+BEATS_CONSTANT = {"lte-tiny": True, "renderformer-tiny": True}
 
 
 @pytest.mark.parametrize("folder", sorted(SHIPPED))
