@@ -20,7 +20,7 @@ from gi_bench.benchmark.scaling import synthetic_scene  # noqa: E402
 ROOT = Path(__file__).resolve().parents[2] / "checkpoints"
 SHIPPED = {"lte-tiny": "lte", "renderformer-tiny": "renderformer"}
 # Whether the checkpoint's recorded validation score beats the best constant (README, "Shipped checkpoints").
-# Both do on the val scene. (On the one test scene only RenderFormer does; the README gives those scores too.)
+# Both do, on the val scene (and on the test scene: README).
 BEATS_CONSTANT = {"lte-tiny": True, "renderformer-tiny": True}
 
 
