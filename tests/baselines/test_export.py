@@ -72,14 +72,21 @@ def test_torchscript_option_and_overwrite_rules(tmp_path):
         export_model(ckpt, tmp_path / "x.pt2", method="onnx")
 
 
-def test_renderformer_exports_dynamic_in_n_and_m(tmp_path):
-    ckpt = _checkpoint(tmp_path / "rf.pt", "renderformer", "tiny", RF_SMALL)
-    out = tmp_path / "rf.pt2"
-    report = export_model(ckpt, out, example_sizes=(96, 24))
+def _export_and_check_report(ckpt, out, example_sizes, query_chunk):
+    """Export `ckpt` to `out` with the default method and check what every program's report must say: a
+    supported method, why torch.export was not used when it was not, and a verification above one chunk."""
+    report = export_model(ckpt, out, example_sizes=example_sizes)
     assert report.method in ("torch.export", "torchscript")
     if report.method == "torchscript":
         assert "torch.export" in report.fallback_reason  # why the fallback was needed is recorded
-    assert any(m > RF_SMALL["query_chunk"] for _, m in report.checked_sizes)
+    assert any(m > query_chunk for _, m in report.checked_sizes)
+    return report
+
+
+def test_renderformer_exports_dynamic_in_n_and_m(tmp_path):
+    ckpt = _checkpoint(tmp_path / "rf.pt", "renderformer", "tiny", RF_SMALL)
+    out = tmp_path / "rf.pt2"
+    report = _export_and_check_report(ckpt, out, (96, 24), RF_SMALL["query_chunk"])
     loaded = load_model_file(out)
     assert loaded.metadata["method"] == report.method
     model, _ = load_checkpoint(ckpt)
@@ -98,12 +105,8 @@ SHIPPED_LTE = Path(__file__).resolve().parents[2] / "checkpoints" / "lte-tiny" /
 def test_lte_exports_as_a_program_dynamic_in_n_and_m_calling_the_gi_bench_operators(tmp_path):
     ckpt = _checkpoint(tmp_path / "lte.pt", "lte", "tiny", LTE_CHUNKED)
     out = tmp_path / "lte.pt2"
-    report = export_model(ckpt, out, example_sizes=(400, 24))
-    assert report.method in ("torch.export", "torchscript")
-    if report.method == "torchscript":
-        assert "torch.export" in report.fallback_reason
+    report = _export_and_check_report(ckpt, out, (400, 24), LTE_CHUNKED["query_chunk"])
     assert report.metadata["requires"] == ["gi_bench.baselines.lte.ops"]
-    assert any(m > LTE_CHUNKED["query_chunk"] for _, m in report.checked_sizes)
     assert sorted(p.name for p in tmp_path.iterdir()) == ["lte.pt", "lte.pt2"]  # no temporaries
     loaded = load_model_file(out)
     assert loaded.metadata["method"] == report.method and loaded.metadata["requires"] == report.metadata["requires"]
