@@ -39,6 +39,12 @@ def _count(min_value: int, what: str):
     return parse
 
 
+def _add_render_device_arg(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--render-device", default="auto", choices=["auto", "cpu", "cuda"],
+                   help="Mitsuba variant of the references: auto (cuda_ad_rgb when a CUDA GPU is usable, else "
+                        "llvm_ad_rgb), cpu (llvm_ad_rgb) or cuda (fail without a GPU); default: auto")
+
+
 def _add_generate_args(p: argparse.ArgumentParser, with_preset: bool) -> None:
     p.add_argument("--out", required=True, metavar="DIR", help="dataset folder to write (created if needed)")
     if with_preset:
@@ -60,6 +66,7 @@ def _add_generate_args(p: argparse.ArgumentParser, with_preset: bool) -> None:
                         "workers must see DIR; --workers is then unused) instead of a local cluster")
     p.add_argument("--no-references", action="store_true",
                    help="skip the Mitsuba ground truth (ground_truth.parquet) of the query points")
+    _add_render_device_arg(p)
     p.add_argument("--overwrite", action="store_true",
                    help="regenerate every scene, replacing a gi-bench dataset of another preset or "
                         "seed in DIR (other files are never replaced)")
@@ -158,6 +165,7 @@ def build_parser() -> argparse.ArgumentParser:
                         help="pixels of each view (default: 256x256)")
     render.add_argument("--pt-spp", type=_count(0, "--pt-spp"), default=64, metavar="N",
                         help="samples per pixel of each view's path-traced (mi.render) image (default: 64; 0: skip)")
+    _add_render_device_arg(render)
     render.add_argument("--allow-dark", action="store_true",
                         help="accept a scene without emitters (its ground truth is then all zero)")
     render.add_argument("--overwrite", action="store_true",
@@ -202,6 +210,7 @@ def _generate_config(args: argparse.Namespace, **overrides):
         "executor": args.executor,
         "dask_address": args.dask_address,
         "references": not getattr(args, "no_references", False),
+        "render_device": getattr(args, "render_device", "auto"),
     }
     fields.update(overrides)
     return GenerateConfig(**fields)
@@ -273,6 +282,7 @@ def cmd_render(args: argparse.Namespace) -> int:
         scene_points=args.scene_points, target_rel_error=args.target_rel_error, min_spp=args.min_spp,
         max_spp=args.max_spp, seed=args.seed, allow_dark=args.allow_dark, overwrite=args.overwrite,
         views=args.views, width=args.resolution[0], height=args.resolution[1], pt_spp=args.pt_spp,
+        render_device=args.render_device,
     )
     report = render_usd(config)
     print(report.summary_line())

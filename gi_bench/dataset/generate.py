@@ -89,6 +89,7 @@ from gi_bench.dataset.scene_views import (
 )
 from gi_bench.dataset.schema import FORMAT_VERSION, NOT_A_VIEW
 from gi_bench.errors import GiBenchError, UsageError
+from gi_bench.render.backend import RENDER_DEVICES, set_render_device
 
 # How often (seconds) run.json is rewritten while scenes complete, so that a killed run
 # still leaves most of its timings behind without rewriting the log once per scene.
@@ -108,6 +109,7 @@ class GenerateConfig:
     executor: str = "local"
     dask_address: str | None = None  # tcp://HOST:PORT of a running scheduler (executor "dask")
     references: bool = True  # render Mitsuba ground truth for the query points (--no-references: skip)
+    render_device: str = "auto"  # Mitsuba variant of the workers: auto (CUDA if usable) | cpu (LLVM) | cuda
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "out", Path(self.out))
@@ -133,6 +135,8 @@ class GenerateConfig:
             problems.append(f"--seed must be an integer >= 0, got {self.seed!r}; pass a non-negative seed")
         if not _is_int(self.workers) or self.workers < 1:
             problems.append(f"--workers must be at least 1, got {self.workers!r}; pass a positive count")
+        if self.render_device not in RENDER_DEVICES:
+            problems.append(f"unknown render device {self.render_device!r}; choose one of: {', '.join(RENDER_DEVICES)}")
         if self.executor not in EXECUTORS:
             problems.append(f"unknown executor {self.executor!r}; choose one of: {', '.join(EXECUTORS)}")
         if self.dask_address is not None:
@@ -199,6 +203,9 @@ class SceneResult:
     wall_s: float
     reference_timing: dict | None = None  # seconds, paths, paths/s of the references (run.json only)
     view_timing: list[dict] | None = None  # per view: raster, ground truth, path-traced wall times (run.json)
+    started_utc: str | None = None  # when the task began and ended, on the worker's clock (run.json)
+    finished_utc: str | None = None
+    worker: str | None = None  # "host:pid" of the process that ran the task (run.json)
 
 
 def scene_meta_from(scene, preset, seed: int, split: str, index: int, scene_points, queries,
@@ -324,6 +331,9 @@ def generate_scene_task(config: GenerateConfig, split: str, index: int) -> Scene
     from gi_bench.usd import write_usd
 
     t0 = time.perf_counter()
+    started = _utc_now()
+    if config.references:
+        set_render_device(config.render_device)  # before this process first loads Mitsuba
     preset = get_preset(config.preset)
     layout = DatasetLayout(config.out)
     sid = scene_id(split, index)
@@ -401,7 +411,8 @@ def generate_scene_task(config: GenerateConfig, split: str, index: int) -> Scene
         raise
     return SceneResult(sid, split, int(index), meta, time.perf_counter() - t0,
                        reference_timing=None if gt is None else gt.stats.get("timing"),
-                       view_timing=None if gt is None else view_timings(views))
+                       view_timing=None if gt is None else view_timings(views),
+                       started_utc=started, finished_utc=_utc_now(), worker=f"{socket.gethostname()}:{os.getpid()}")
 
 
 def _check_same_scene(final: Path, tmp: Path, meta: SceneMeta) -> None:
@@ -780,6 +791,11 @@ def generate_dataset(config: GenerateConfig, progress: Progress | None = None) -
     state = inspect_existing(layout, identity, plan)
     if state.differences and not config.overwrite:
         _refuse_differences(layout.root, state.differences)
+    if config.references and config.render_device != "auto" and config.dask_address is None:
+        # the workers run on this machine: a device it lacks fails here, before anything is written
+        from gi_bench.render.backend import load_mitsuba
+
+        load_mitsuba(config.render_device)
     executor = make_executor(config.executor, config.workers, **config.executor_options())
     progress = progress if progress is not None else auto_progress()
 
@@ -832,7 +848,10 @@ def generate_dataset(config: GenerateConfig, progress: Progress | None = None) -
                     metas[result.scene_id] = result.meta
                     record.scenes[result.scene_id] = SceneRun("generated", round(result.wall_s, 4),
                                                              references=result.reference_timing,
-                                                             views=result.view_timing)
+                                                             views=result.view_timing,
+                                                             started_utc=result.started_utc,
+                                                             finished_utc=result.finished_utc,
+                                                             worker=result.worker)
                     done += 1
                     progress.scene_done(result.scene_id, "generated", result.wall_s, done, len(plan))
                     run_log.write(force=False)

@@ -11,12 +11,13 @@ this order, before ``drjit`` is first imported:
    ``<prefix>/lib``);
 3. the system's libLLVM ≥ 16 (``/usr/lib/<triplet>/libLLVM-N.so``, ``/usr/lib/llvm-N/lib``).
 
-When nothing works, `RenderBackendError` says in one line how to fix it.
+When nothing works, `RenderBackendError` says in one line how to fix it. `set_render_device`
+("auto" | "cpu" | "cuda", the CLI's ``--render-device``) overrides the automatic choice before
+the first load; one variant serves a whole process.
 """
 
 from __future__ import annotations
 
-import functools
 import glob
 import os
 import re
@@ -98,13 +99,52 @@ def _cpu_name() -> str:
     return cpu_name()
 
 
-@functools.lru_cache(maxsize=1)
-def load_mitsuba(prefer: str = "auto"):
+# what `load_mitsuba()` picks: "auto" (CUDA when usable, else LLVM), "cpu" (the LLVM variant)
+# or "cuda" (fail if there is none); the CLI's --render-device, set through `set_render_device`
+RENDER_DEVICES = ("auto", "cpu", "cuda")
+_preference = "auto"
+_loaded: tuple | None = None  # (mi, dr, BackendInfo) once Mitsuba is imported: one variant per process
+
+
+def set_render_device(device: str) -> None:
+    """Choose the device of this process's Mitsuba variant before it is first loaded.
+
+    Setting it again is harmless while the variant already loaded satisfies it; otherwise
+    (e.g. "cuda" after the LLVM variant was loaded) it raises `RenderBackendError`."""
+    global _preference
+    if device not in RENDER_DEVICES:
+        raise ValueError(f"render device must be one of {', '.join(RENDER_DEVICES)}, got {device!r}")
+    if _loaded is not None:
+        _check_loaded(_loaded[2], device)
+    _preference = device
+
+
+def _check_loaded(info, device: str) -> None:
+    on_cuda = info.variant.startswith("cuda")
+    if (device == "cuda" and not on_cuda) or (device == "cpu" and on_cuda):
+        raise RenderBackendError(f"Mitsuba already runs the {info.variant} variant in this process and cannot "
+                                 f"switch to --render-device {device}; start a new process")
+
+
+def load_mitsuba(prefer: str | None = None):
     """Import mitsuba with the best variant; returns (mi, dr, BackendInfo).
 
-    prefer: "auto" (CUDA when usable, else LLVM), "cuda" or "llvm" (fail if unavailable).
-    Cached: one variant per process.
+    prefer: "auto" (CUDA when usable, else LLVM), "cpu" (LLVM) or "cuda" (fail if unavailable);
+    None takes the process's choice (`set_render_device`, default "auto"). The first call
+    decides the variant for the whole process; a later call that asks for another device fails.
     """
+    global _loaded
+    device = _preference if prefer is None else prefer
+    if device not in RENDER_DEVICES:
+        raise ValueError(f"render device must be one of {', '.join(RENDER_DEVICES)}, got {device!r}")
+    if _loaded is None:
+        _loaded = _load(device)
+    else:
+        _check_loaded(_loaded[2], device)
+    return _loaded
+
+
+def _load(device: str):
     path, source = find_libllvm()
     if path and not os.environ.get("DRJIT_LIBLLVM_PATH"):
         os.environ["DRJIT_LIBLLVM_PATH"] = path  # must be set before drjit's first import
@@ -114,7 +154,7 @@ def load_mitsuba(prefer: str = "auto"):
     except ImportError as exc:
         raise RenderBackendError(f"Mitsuba 3 is not installed ({exc}); install gi-bench's dependencies "
                                  "with 'make install' or 'pip install mitsuba'") from None
-    want_cuda = prefer in ("auto", "cuda")
+    want_cuda = device in ("auto", "cuda")
     if want_cuda and dr.has_backend(dr.JitBackend.CUDA) and "cuda_ad_rgb" in mi.variants():
         mi.set_variant("cuda_ad_rgb")
         device = "cuda"
@@ -122,9 +162,9 @@ def load_mitsuba(prefer: str = "auto"):
             device = f"cuda: {dr.detail.cuda_device_name()}" if hasattr(dr.detail, "cuda_device_name") else "cuda"
         except Exception:  # noqa: BLE001 - the name is informative only
             pass
-    elif prefer == "cuda":
-        raise RenderBackendError("the CUDA variant was requested but no usable CUDA device was found; "
-                                 "use --device cpu (the LLVM variant) or check the NVIDIA driver")
+    elif device == "cuda":
+        raise RenderBackendError("--render-device cuda was asked for but Dr.Jit finds no usable CUDA device "
+                                 "(driver and GPU); use --render-device cpu (the LLVM variant) or auto")
     else:
         if path is None:
             raise RenderBackendError(f"Mitsuba's LLVM backend cannot start: {source}; {FIX_HINT}")

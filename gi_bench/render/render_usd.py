@@ -165,6 +165,7 @@ class RenderConfig:
     width: int = DEFAULT_RESOLUTION[0]
     height: int = DEFAULT_RESOLUTION[1]
     pt_spp: int = DEFAULT_PT_SPP
+    render_device: str = "auto"  # Mitsuba variant: auto (CUDA if usable) | cpu (LLVM) | cuda
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "scene", Path(self.scene))
@@ -206,6 +207,8 @@ class RenderConfig:
             problems.append(f"--seed must be an integer in [0, 2^63), got {self.seed!r}; pass a non-negative seed")
         if not str(self.out) or str(self.out) == ".":
             problems.append("--out must name the folder to create; pass a new folder path")
+        if self.render_device not in ("auto", "cpu", "cuda"):
+            problems.append(f"--render-device must be auto, cpu or cuda, got {self.render_device!r}; pass one of them")
         if not _is_int(self.views) or not 0 <= self.views <= MAX_VIEWS:
             problems.append(f"--views must be an integer in [0, {MAX_VIEWS}], got {self.views!r}; pass e.g. 1")
         if not (_is_int(self.width) and _is_int(self.height) and 1 <= self.width <= 8192
@@ -602,6 +605,10 @@ def render_usd(config: RenderConfig, warn: Callable[[str], None] | None = None) 
         raise UsageError(" / ".join(problems))
     _check_out(config)
     qfile = read_query_file(config.queries_file) if config.queries_file is not None else None
+    from gi_bench.render.backend import load_mitsuba, set_render_device
+
+    set_render_device(config.render_device)
+    load_mitsuba()  # a missing device or libLLVM fails here, before anything is written
     t = lap("check_s", t0)
 
     with warnings.catch_warnings():

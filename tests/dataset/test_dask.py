@@ -13,6 +13,7 @@ import socket
 import subprocess
 import sys
 import time
+from datetime import datetime
 from pathlib import Path
 
 import pytest
@@ -94,6 +95,12 @@ def test_dask_executor_output_is_identical_to_local(tmp_path, reference, ref_has
     run = RunLog.load(root / "run.json").runs[-1]
     assert run.executor == "dask" and run.workers == 2 and run.status == "completed"
     assert all(s.status == "generated" for s in run.scenes.values()) and len(run.scenes) == N
+    # each task's interval and worker process are logged (perf/bench_dask.py --steady reads them)
+    for s in run.scenes.values():
+        started, finished = (datetime.strptime(t, "%Y-%m-%dT%H:%M:%S.%fZ") for t in (s.started_utc, s.finished_utc))
+        assert started <= finished and (finished - started).total_seconds() <= s.wall_s + 1.0
+        host, pid = s.worker.rsplit(":", 1)
+        assert host == socket.gethostname() and int(pid) != os.getpid()
 
 
 @pytest.fixture

@@ -74,7 +74,7 @@ def test_reference_layout_and_manifest(reference, ref_hashes):
     assert len(expected_scene_files()) == len(SCENE_FILES) + 1 + 5  # tiny: one view of 5 files
     assert scratch(reference) == []
     # content files hold no run information; run.json does
-    run_keys = {"wall_s", "host", "started_utc", "finished_utc", "workers", "pid", "run_id", "time", "date"}
+    run_keys = {"wall_s", "host", "started_utc", "finished_utc", "worker", "workers", "pid", "run_id", "time", "date"}
     for path in [reference / "manifest.json", *(reference / "scenes").rglob("meta.json"),
                  *(reference / "scenes").rglob("view_*.json")]:
         text = path.read_text()
@@ -91,6 +91,7 @@ def test_reference_layout_and_manifest(reference, ref_hashes):
     for sid, s in run.scenes.items():
         assert [v["view_id"] for v in s.views] == manifest.views[sid] == ["view_00"]
         assert all(v["path_traced_s"] > 0 and v["pt_spp"] == 16 and v["ground_truth_s"] > 0 for v in s.views)
+        assert s.started_utc <= s.finished_utc and s.worker.rsplit(":", 1)[1].isdigit()  # ISO strings sort
 
 
 def test_scene_meta_and_point_files(reference):

@@ -1,0 +1,106 @@
+"""`--render-device auto|cpu|cuda`: which Mitsuba variant renders the references.
+
+This machine has no GPU, so the CUDA tests here check what a user without one sees (a
+one-line error before anything is written); the one test that needs a GPU is skipped where
+Dr.Jit finds none and runs on a machine that has one.
+"""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+import pytest
+
+from gi_bench.render import backend
+from gi_bench.render.backend import RenderBackendError, load_mitsuba, set_render_device
+
+from .test_render_usd import FAST, GI, write_box_room
+
+
+def _cuda_usable() -> bool:
+    load_mitsuba()  # sets DRJIT_LIBLLVM_PATH, then drjit can be imported
+    import drjit as dr
+
+    return bool(dr.has_backend(dr.JitBackend.CUDA))
+
+
+needs_no_gpu = pytest.mark.skipif("_cuda_usable()", reason="a CUDA device is usable here")
+
+
+@pytest.fixture
+def restore_preference():
+    before = backend._preference
+    yield
+    backend._preference = before
+
+
+def test_a_loaded_variant_cannot_be_switched(restore_preference):
+    _, _, info = load_mitsuba()
+    other = "cpu" if info.variant.startswith("cuda") else "cuda"
+    same = "cuda" if other == "cpu" else "cpu"
+    set_render_device("auto")
+    set_render_device(same)  # what is loaded satisfies it: no error
+    assert load_mitsuba()[2] is info
+    with pytest.raises(RenderBackendError, match=f"already runs the {info.variant} variant.*--render-device {other}"):
+        set_render_device(other)
+    with pytest.raises(RenderBackendError, match="already runs"):
+        load_mitsuba(other)
+    with pytest.raises(ValueError, match="auto, cpu, cuda"):
+        set_render_device("gpu")
+    with pytest.raises(ValueError, match="auto, cpu, cuda"):
+        load_mitsuba("llvm")
+
+
+@needs_no_gpu
+def test_render_cuda_without_a_gpu_is_one_line_and_writes_nothing(tmp_path):
+    usd = write_box_room(tmp_path / "room.usda")
+    out = tmp_path / "out"
+    r = subprocess.run([*GI, "render", str(usd), "--out", str(out), "--num-queries", "64", *FAST,
+                        "--render-device", "cuda"], capture_output=True, text=True)
+    assert r.returncode == 2, r.stderr
+    lines = r.stderr.strip().splitlines()
+    assert len(lines) == 1 and "--render-device cuda" in lines[0] and "--render-device cpu" in lines[0], r.stderr
+    assert not out.exists()
+
+
+@needs_no_gpu
+def test_generate_cuda_without_a_gpu_is_one_line_and_writes_nothing(tmp_path):
+    out = tmp_path / "data"
+    r = subprocess.run([*GI, "generate", "--out", str(out), "--num-scenes", "1", "--render-device", "cuda"],
+                       capture_output=True, text=True)
+    assert r.returncode == 2, r.stderr
+    lines = r.stderr.strip().splitlines()
+    assert len(lines) == 1 and "no usable CUDA device" in lines[0], r.stderr
+    assert not out.exists()
+    # without references nothing is rendered, so the device does not matter
+    r = subprocess.run([*GI, "generate", "--out", str(out), "--num-scenes", "1", "--render-device", "cuda",
+                        "--no-references"], capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr
+
+
+def test_render_device_cpu_is_recorded(tmp_path):
+    usd = write_box_room(tmp_path / "room.usda")
+    out = tmp_path / "out"
+    r = subprocess.run([*GI, "render", str(usd), "--out", str(out), "--num-queries", "64", *FAST,
+                        "--render-device", "cpu"], capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr
+    renderer = json.loads((out / "meta.json").read_text())["references"]["renderer"]
+    assert renderer["variant"] == "llvm_ad_rgb" and renderer["device"].startswith("cpu: ")
+
+
+def test_bad_render_device_is_refused_by_the_parser(tmp_path):
+    r = subprocess.run([*GI, "generate", "--out", str(tmp_path / "d"), "--render-device", "gpu"],
+                       capture_output=True, text=True)
+    assert r.returncode == 2 and "--render-device" in r.stderr and "cuda" in r.stderr
+    assert not (tmp_path / "d").exists()
+
+
+@pytest.mark.skipif("not _cuda_usable()", reason="needs a CUDA device (none here)")
+def test_auto_picks_cuda_where_a_gpu_is_usable():
+    code = ("from gi_bench.render.backend import load_mitsuba; i = load_mitsuba()[2]; "
+            "print(i.variant, i.device)")
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    variant, device = r.stdout.split(" ", 1)
+    assert variant == "cuda_ad_rgb" and device.startswith("cuda")
