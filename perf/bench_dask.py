@@ -9,8 +9,9 @@ and, unless --no-local, the local executor with 2 workers as a baseline for Dask
 
 measures steady-state throughput instead, for presets whose scenes are too slow to run many:
 one worker renders the first two scenes of the preset; then two workers render the first four
-and the run is stopped once the first two are done. Each task's start and end (run.json) show
-which scenes ran while the other worker was busy the whole time; over those scenes
+and the run is stopped once the first two are done and so are the tasks that ran beside them.
+Each task's start and end (run.json) show which scenes ran while the other worker was busy the
+whole time; over those scenes
 
     speedup = 2 * sum(seconds alone) / sum(seconds beside a busy worker)
 
@@ -49,9 +50,18 @@ def _scene_runs(out: Path) -> dict:
     return {sid: rec for sid, rec in runs[-1]["scenes"].items() if rec.get("status") == "generated"} if runs else {}
 
 
+def _settled(runs: dict, wanted: list[str], workers: int) -> bool:
+    """Every wanted scene is done and, with 2+ workers, was beside a busy worker the whole time as
+    far as the finished tasks show (a neighbour's task still running is not in run.json yet)."""
+    if not set(wanted) <= set(runs):
+        return False
+    return workers == 1 or all(coverage(runs, sid) >= MIN_COVERAGE for sid in wanted)
+
+
 def run_until(preset: str, scenes: int, workers: int, wanted: list[str], tmp: Path) -> dict:
-    """Run `generate --executor dask` until every scene in `wanted` is done, then interrupt it
-    (Ctrl-C, so it shuts its cluster down); returns the run's per-scene records."""
+    """Run `generate --executor dask` until every scene in `wanted` is done and (2+ workers)
+    the tasks that ran beside them are done too, or the run ends; then interrupt it (Ctrl-C, so
+    it shuts its cluster down). Returns the run's per-scene records."""
     exe = Path(sys.executable).with_name("gi-bench")
     out = tmp / f"d{workers}"
     cmd = [str(exe), "generate", "--out", str(out), "--preset", preset, "--num-scenes", str(scenes),
@@ -59,7 +69,7 @@ def run_until(preset: str, scenes: int, workers: int, wanted: list[str], tmp: Pa
     proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
                             env={**os.environ, **SINGLE_THREADED_ENV}, start_new_session=True)
     try:
-        while proc.poll() is None and not set(wanted) <= set(_scene_runs(out)):
+        while proc.poll() is None and not _settled(_scene_runs(out), wanted, workers):
             time.sleep(2.0)
         if proc.poll() is None:
             os.killpg(proc.pid, signal.SIGINT)
@@ -111,7 +121,7 @@ def steady(preset: str) -> None:
         two_wall = time.perf_counter() - t0
     cover = {sid: coverage(pair, sid) for sid in first}
     used = [sid for sid in first if cover[sid] >= MIN_COVERAGE]
-    print(f"2 workers: {_times(pair, first)} ({two_wall:.0f} s until both done); share of each beside a busy "
+    print(f"2 workers: {_times(pair, first)} ({two_wall:.0f} s until stopped); share of each beside a busy "
           f"worker: {', '.join(f'{k} {v:.3f}' for k, v in cover.items())}", flush=True)
     if not used:
         raise SystemExit("bench_dask: no scene ran beside a busy worker the whole time; no steady-state figure")
@@ -121,7 +131,8 @@ def steady(preset: str) -> None:
           "scenes": used, "alone_s": {k: alone[k]["wall_s"] for k in used},
           "beside_busy_s": {k: pair[k]["wall_s"] for k in used},
           "workers_of_pair": sorted({pair[k]["worker"] for k in first}), "coverage": cover,
-          "one_worker_wall_s": one_wall, "two_workers_wall_until_done_s": two_wall, "speedup": 2.0 * alone_s / pair_s})
+          "one_worker_wall_s": one_wall, "two_workers_wall_until_stopped_s": two_wall,
+          "speedup": 2.0 * alone_s / pair_s})
 
 
 def main() -> None:
