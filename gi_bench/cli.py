@@ -13,6 +13,7 @@ from collections.abc import Sequence
 
 from gi_bench import __version__
 from gi_bench.errors import GiBenchError
+from gi_bench.render.backend import RENDER_DEVICES
 
 PROG = "gi-bench"
 EXIT_USAGE = 2
@@ -40,7 +41,7 @@ def _count(min_value: int, what: str):
 
 
 def _add_render_device_arg(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--render-device", default="auto", choices=["auto", "cpu", "cuda"],
+    p.add_argument("--render-device", default="auto", choices=RENDER_DEVICES,
                    help="Mitsuba variant of the references: auto (cuda_ad_rgb when a CUDA GPU is usable, else "
                         "llvm_ad_rgb), cpu (llvm_ad_rgb) or cuda (fail without a GPU); default: auto")
 

@@ -106,6 +106,7 @@ from gi_bench.dataset.layout import (
 from gi_bench.dataset.manifest import FileRecord, PointStats, canonical_json, plain
 from gi_bench.dataset.schema import FORMAT_VERSION, NOT_A_VIEW
 from gi_bench.errors import UsageError
+from gi_bench.render.backend import RENDER_DEVICES, load_mitsuba, set_render_device
 
 DEFAULT_NUM_QUERIES = 65536
 DEFAULT_SCENE_POINTS = 20000
@@ -207,8 +208,9 @@ class RenderConfig:
             problems.append(f"--seed must be an integer in [0, 2^63), got {self.seed!r}; pass a non-negative seed")
         if not str(self.out) or str(self.out) == ".":
             problems.append("--out must name the folder to create; pass a new folder path")
-        if self.render_device not in ("auto", "cpu", "cuda"):
-            problems.append(f"--render-device must be auto, cpu or cuda, got {self.render_device!r}; pass one of them")
+        if self.render_device not in RENDER_DEVICES:
+            problems.append(f"--render-device must be one of {', '.join(RENDER_DEVICES)}, got {self.render_device!r}; "
+                            "pass one of them")
         if not _is_int(self.views) or not 0 <= self.views <= MAX_VIEWS:
             problems.append(f"--views must be an integer in [0, {MAX_VIEWS}], got {self.views!r}; pass e.g. 1")
         if not (_is_int(self.width) and _is_int(self.height) and 1 <= self.width <= 8192
@@ -380,7 +382,6 @@ class SurfaceLookup:
 def lookup_surfaces(converted, scene, points: np.ndarray, normals: np.ndarray,
                     batch: int = 1 << 20) -> SurfaceLookup:
     """Cast the probe ray of every query into `converted` (a `MitsubaScene` of `scene`)."""
-    from gi_bench.render.backend import load_mitsuba
     from gi_bench.render.estimator import PROBE_OFFSET
 
     mi, dr, _ = load_mitsuba()
@@ -605,8 +606,6 @@ def render_usd(config: RenderConfig, warn: Callable[[str], None] | None = None) 
         raise UsageError(" / ".join(problems))
     _check_out(config)
     qfile = read_query_file(config.queries_file) if config.queries_file is not None else None
-    from gi_bench.render.backend import load_mitsuba, set_render_device
-
     set_render_device(config.render_device)
     load_mitsuba()  # a missing device or libLLVM fails here, before anything is written
     t = lap("check_s", t0)

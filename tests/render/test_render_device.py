@@ -53,12 +53,18 @@ def test_a_loaded_variant_cannot_be_switched(restore_preference):
         load_mitsuba("llvm")
 
 
-@needs_no_gpu
-def test_render_cuda_without_a_gpu_is_one_line_and_writes_nothing(tmp_path):
+def render_box_room(tmp_path, device: str):
+    """`gi-bench render` of a small box room with --render-device DEVICE: (result, out folder)."""
     usd = write_box_room(tmp_path / "room.usda")
     out = tmp_path / "out"
     r = subprocess.run([*GI, "render", str(usd), "--out", str(out), "--num-queries", "64", *FAST,
-                        "--render-device", "cuda"], capture_output=True, text=True)
+                        "--render-device", device], capture_output=True, text=True)
+    return r, out
+
+
+@needs_no_gpu
+def test_render_cuda_without_a_gpu_is_one_line_and_writes_nothing(tmp_path):
+    r, out = render_box_room(tmp_path, "cuda")
     assert r.returncode == 2, r.stderr
     lines = r.stderr.strip().splitlines()
     assert len(lines) == 1 and "--render-device cuda" in lines[0] and "--render-device cpu" in lines[0], r.stderr
@@ -81,10 +87,7 @@ def test_generate_cuda_without_a_gpu_is_one_line_and_writes_nothing(tmp_path):
 
 
 def test_render_device_cpu_is_recorded(tmp_path):
-    usd = write_box_room(tmp_path / "room.usda")
-    out = tmp_path / "out"
-    r = subprocess.run([*GI, "render", str(usd), "--out", str(out), "--num-queries", "64", *FAST,
-                        "--render-device", "cpu"], capture_output=True, text=True)
+    r, out = render_box_room(tmp_path, "cpu")
     assert r.returncode == 0, r.stderr
     renderer = json.loads((out / "meta.json").read_text())["references"]["renderer"]
     assert renderer["variant"] == "llvm_ad_rgb" and renderer["device"].startswith("cpu: ")
