@@ -56,7 +56,7 @@ def issue3(quick: bool) -> None:
     cost = bench("bench_reference_cost.py", "--subset", "16384" if quick else "32768")
     dask = bench("bench_dask.py", "--preset", "tiny", "--scenes", "16", "--repeat", "1" if quick else "2",
                  "--no-local")
-    # the target (>= 1.7x on `small`) is a steady-state figure from task intervals (~35 min here);
+    # the target (>= 1.7x on `small`) is a steady-state figure from task intervals (18-39 min here);
     # --quick keeps only the whole-run `tiny` ratio, which start-up and compilation bound
     steady = None if quick else bench("bench_dask.py", "--preset", "small", "--steady")
     sc = cost["scenes"][0]

@@ -106,14 +106,18 @@ _preference = "auto"
 _loaded: tuple | None = None  # (mi, dr, BackendInfo) once Mitsuba is imported: one variant per process
 
 
+def _check_device(device: str) -> None:
+    if device not in RENDER_DEVICES:
+        raise ValueError(f"render device must be one of {', '.join(RENDER_DEVICES)}, got {device!r}")
+
+
 def set_render_device(device: str) -> None:
     """Choose the device of this process's Mitsuba variant before it is first loaded.
 
     Setting it again is harmless while the variant already loaded satisfies it; otherwise
     (e.g. "cuda" after the LLVM variant was loaded) it raises `RenderBackendError`."""
     global _preference
-    if device not in RENDER_DEVICES:
-        raise ValueError(f"render device must be one of {', '.join(RENDER_DEVICES)}, got {device!r}")
+    _check_device(device)
     if _loaded is not None:
         _check_loaded(_loaded[2], device)
     _preference = device
@@ -135,8 +139,7 @@ def load_mitsuba(prefer: str | None = None):
     """
     global _loaded
     device = _preference if prefer is None else prefer
-    if device not in RENDER_DEVICES:
-        raise ValueError(f"render device must be one of {', '.join(RENDER_DEVICES)}, got {device!r}")
+    _check_device(device)
     if _loaded is None:
         _loaded = _load(device)
     else:
