@@ -26,11 +26,11 @@ def build(root: Path, scenes: int, queries: int, seed: int = 0) -> tuple[Path, P
     import pyarrow as pa
 
     from gi_bench.benchmark.submission import write_predictions
-    from gi_bench.dataset.atomic import sha256_file
     from gi_bench.dataset.io import write_queries
     from gi_bench.dataset.layout import QUERIES_NAME, DatasetLayout, scene_id
     from gi_bench.dataset.manifest import Manifest
     from gi_bench.dataset.schema import FORMAT_VERSION
+    from gi_bench.files import sha256_file
 
     rng = np.random.default_rng(seed)
     data, sub = root / "data", root / "sub"

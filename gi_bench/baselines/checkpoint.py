@@ -49,7 +49,7 @@ class CheckpointInfo:
 def _atomic_torch_save(obj, path: Path) -> None:
     import torch
 
-    from gi_bench.dataset.atomic import atomic_write_with
+    from gi_bench.files import atomic_write_with
 
     path.parent.mkdir(parents=True, exist_ok=True)
     atomic_write_with(path, lambda f: torch.save(obj, f))

@@ -160,8 +160,7 @@ def _program_copy(model: nn.Module, model_name: str) -> tuple[nn.Module, int | N
 
 
 def _temp_sibling(path: Path) -> Path:
-    from gi_bench.dataset.atomic import new_token
-    from gi_bench.dataset.layout import TEMP_PREFIX
+    from gi_bench.files import TEMP_PREFIX, new_token
 
     # the suffix stays last: torch.export.load insists on a name ending in .pt2
     return path.with_name(f"{TEMP_PREFIX}{new_token()}-{path.name}")
@@ -191,7 +190,7 @@ def export_model(checkpoint: str | os.PathLike, out: str | os.PathLike, method: 
     """Export the checkpoint's model to `out` (see the module docstring). ``method="auto"`` tries
     torch.export first and falls back to TorchScript tracing, recording why."""
     from gi_bench.baselines.checkpoint import load_checkpoint
-    from gi_bench.dataset.atomic import fsync_dir
+    from gi_bench.files import fsync_dir
 
     if method not in METHODS:
         raise UsageError(f"unknown export method {method!r}; choose one of {', '.join(METHODS)}")

@@ -64,6 +64,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from gi_bench.errors import GiBenchError, UsageError
+from gi_bench.timestamps import utc_now
 
 LOG_COLUMNS = ("step", "lr", "train_loss", "grad_norm", "val_loss", "val_psnr_log1p", "wall_s")
 # Fields that decide the weights: a resumed run must use the checkpoint's values.
@@ -327,7 +328,7 @@ class _Progress:
 
 
 def _write_log(path: Path, rows: list[dict]) -> None:
-    from gi_bench.dataset.atomic import atomic_write_text
+    from gi_bench.files import atomic_write_text
 
     buf = io.StringIO()
     w = csv.DictWriter(buf, fieldnames=LOG_COLUMNS, lineterminator="\n")
@@ -378,7 +379,7 @@ def _resolve_device(config: TrainConfig, dist_info: _Dist):
 
 
 def _check_output(config: TrainConfig) -> None:
-    from gi_bench.dataset.atomic import check_writable_location
+    from gi_bench.files import check_writable_location
 
     out = Path(config.out)
     if out.is_dir():
@@ -693,5 +694,5 @@ def _training_record(config: TrainConfig, train_info, step: int, wall_s: float, 
         "gi_bench_version": __version__,
         "python_version": platform.python_version(),
         "train_config": cfg,
-        "finished_utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
+        "finished_utc": utc_now(precise=False),
     }

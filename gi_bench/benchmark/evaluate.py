@@ -48,12 +48,12 @@ import shutil
 import sys
 import time
 from dataclasses import dataclass, field
-from datetime import UTC
 from pathlib import Path
 
 import numpy as np
 
 from gi_bench.errors import UsageError
+from gi_bench.timestamps import utc_now
 
 BUILTIN_MODELS = ("constant", "oracle")
 PARTIAL_DIR = ".partial"
@@ -299,7 +299,7 @@ def _positions(sorted_source_ids: np.ndarray, wanted: np.ndarray, sid: str) -> n
 
 
 def _sha256(path: Path) -> str:
-    from gi_bench.dataset.atomic import sha256_file
+    from gi_bench.files import sha256_file
 
     return sha256_file(path)
 
@@ -541,8 +541,7 @@ def _partial_identity(runner: _Runner, info, config: EvaluateConfig, device) -> 
 def _prepare_out(out: Path, identity: dict, overwrite: bool) -> tuple[Path, set[str]]:
     """Create/inspect OUT; returns (.partial folder, scene ids already done there)."""
     from gi_bench.benchmark.submission import RESULTS_NAME, SUBMISSION_NAME
-    from gi_bench.dataset.atomic import atomic_write_text
-    from gi_bench.dataset.layout import TEMP_PREFIX, TRASH_PREFIX
+    from gi_bench.files import TEMP_PREFIX, TRASH_PREFIX, atomic_write_text
 
     partial = out / PARTIAL_DIR
     state_path = partial / RUN_STATE_NAME
@@ -586,37 +585,19 @@ def _prepare_out(out: Path, identity: dict, overwrite: bool) -> tuple[Path, set[
     return partial, done
 
 
-def _scratch_owner_alive(name: str) -> bool:
-    """Whether the process that made scratch entry `name` (``...-<pid>-<hex>``, `new_token`) still runs."""
-    parts = name.rsplit("-", 2)
-    if len(parts) != 3 or not parts[1].isdigit():
-        return False  # not a name gi-bench makes: scratch of unknown origin
-    pid = int(parts[1])
-    if pid == os.getpid():
-        return True
-    try:
-        os.kill(pid, 0)
-    except ProcessLookupError:
-        return False
-    except PermissionError:
-        return True
-    return True
-
-
 def _remove_dead_scratch(out: Path) -> None:
     """Remove the ``.tmp-*`` / ``.trash-*`` entries of OUT whose writer has died (a killed run's leftovers)."""
-    from gi_bench.dataset.atomic import discard
-    from gi_bench.dataset.layout import TEMP_PREFIX, TRASH_PREFIX
+    from gi_bench.files import TEMP_PREFIX, TRASH_PREFIX, discard, scratch_owner_alive
 
     for p in out.iterdir():
-        if p.name.startswith((TEMP_PREFIX, TRASH_PREFIX)) and not _scratch_owner_alive(p.name):
+        if p.name.startswith((TEMP_PREFIX, TRASH_PREFIX)) and not scratch_owner_alive(p.name):
             discard(p)
 
 
 def _save_partial(partial: Path, sid: str, pred: np.ndarray, query_id: np.ndarray, timing: SceneTiming) -> None:
     import io
 
-    from gi_bench.dataset.atomic import atomic_write_bytes, atomic_write_text
+    from gi_bench.files import atomic_write_bytes, atomic_write_text
 
     buf = io.BytesIO()
     np.savez(buf, query_id=query_id.astype(np.uint32), irradiance=pred)
@@ -648,8 +629,8 @@ def run_evaluate(config: EvaluateConfig) -> EvaluateReport:
     import torch
 
     from gi_bench.benchmark.submission import SUBMISSION_NAME, validate_submission, write_predictions
-    from gi_bench.dataset.atomic import atomic_write_text, discard, fsync_dir
     from gi_bench.dataset.torch_data import open_split
+    from gi_bench.files import atomic_write_text, discard, fsync_dir
 
     if config.batch_queries < 1:
         raise UsageError(f"--batch-queries must be at least 1, got {config.batch_queries}")
@@ -704,11 +685,10 @@ def run_evaluate(config: EvaluateConfig) -> EvaluateReport:
     if not runner.separable:
         notes.append(f"{runner.kind} program: encoder and decoder cannot be timed apart; the whole forward of every "
                      f"chunk of {config.batch_queries} queries is counted as decoder time (encoder_s = 0)")
-    from datetime import datetime
 
     submission = {
         "schema_version": "1.0", "kind": "gi-bench-submission",
-        "created_utc": datetime.now(UTC).strftime("%Y-%m-%dT%H:%M:%SZ"),
+        "created_utc": utc_now(precise=False),
         "model": model_block, "training_data": runner.training_block(), "hardware": hardware_block(device),
         "timings": {"scenes": timings, "total": {"encoder_s": enc, "decoder_s": dec,
                                                  "wall_s": wall_scenes, "peak_memory_bytes": peak}},

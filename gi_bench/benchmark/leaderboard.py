@@ -36,11 +36,11 @@ import os
 import re
 import shutil
 from dataclasses import dataclass, field
-from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any
 
 from gi_bench.errors import UsageError
+from gi_bench.timestamps import utc_now
 
 INDEX_NAME = "index.html"
 ASSETS_NAME = "assets"
@@ -169,10 +169,6 @@ def _is_png(path: Path) -> bool:
             return f.read(8) == _PNG_SIGNATURE
     except OSError:
         return False
-
-
-def _utc_now() -> str:
-    return datetime.now(UTC).strftime("%Y-%m-%dT%H:%M:%SZ")
 
 
 def embed_json(data: Any) -> str:
@@ -789,7 +785,7 @@ class LeaderboardReport:
 
 def _check_out(out: Path, overwrite: bool) -> bool:
     """True when `out` exists and is to be replaced; raises UsageError when it may not be written."""
-    from gi_bench.dataset.atomic import check_writable_location
+    from gi_bench.files import check_writable_location
 
     if out.exists() or out.is_symlink():
         if out.is_symlink() or not out.is_dir():
@@ -824,7 +820,7 @@ def build_leaderboard(results: list[Path], out: Path, tradeoff: Path | None = No
     then is left as it was.
     """
     from gi_bench import __version__
-    from gi_bench.dataset.atomic import commit_dir, discard, make_temp_dir, new_token
+    from gi_bench.files import commit_dir, discard, make_temp_dir, new_token
 
     out = Path(out)
     entries = _load_results([Path(p) for p in results])
@@ -917,7 +913,7 @@ def _stress_html(info: dict | None) -> str:
 
 
 def _swap_in(tmp: Path, out: Path) -> bool:
-    from gi_bench.dataset.atomic import exchange_dirs, fsync_dir, fsync_file
+    from gi_bench.files import exchange_dirs, fsync_dir, fsync_file
 
     for p in sorted(tmp.rglob("*")):
         if p.is_file():
@@ -970,7 +966,7 @@ def _write_site(site: Path, out: Path, entries: list[_Entry], tradeoff: Path | N
     for r in rows:
         for k, v in r["absent"].items():
             absent_all.setdefault(k, str(v))
-    created = _utc_now()
+    created = utc_now(precise=False)
 
     data = {
         "kind": MARKER_KIND, "version": MARKER_VERSION, "gi_bench_version": version, "created_utc": created,

@@ -31,12 +31,12 @@ import json
 import math
 import os
 from dataclasses import dataclass
-from datetime import UTC
 from pathlib import Path
 
 import numpy as np
 
 from gi_bench.errors import UsageError
+from gi_bench.timestamps import utc_now
 
 NOISE_SEED = 0
 VIEW_FLOOR_DRAWS = 4
@@ -212,7 +212,6 @@ def _predictions_by_scene(path: Path) -> dict[str, tuple[np.ndarray, np.ndarray]
 
 def score_submission(config: ScoreConfig) -> ScoreReport:
     """Validate and score the submission against the dataset; write results.json (and view PNGs)."""
-    from datetime import datetime
 
     from gi_bench import __version__
     from gi_bench.benchmark.submission import (
@@ -221,8 +220,8 @@ def score_submission(config: ScoreConfig) -> ScoreReport:
         validate_results_document,
         validate_submission,
     )
-    from gi_bench.dataset.atomic import atomic_write_text, commit_dir, discard, make_temp_dir, sha256_file
     from gi_bench.dataset.torch_data import open_split
+    from gi_bench.files import atomic_write_text, commit_dir, discard, make_temp_dir, sha256_file
     from gi_bench.metrics.aggregate import aggregate_queries, mean_over_scenes, scene_seed
     from gi_bench.metrics.image import IMAGE_METRICS
     from gi_bench.metrics.query import QUERY_METRICS
@@ -246,16 +245,16 @@ def score_submission(config: ScoreConfig) -> ScoreReport:
 
     query_inputs, view_scores, view_floor_scores, absent, images = {}, {}, {}, {}, {}
     img_tmp = None
-    from gi_bench.dataset.atomic import new_token
+    from gi_bench.files import new_token
 
     images_dir = out.with_name(f"{out.stem}{IMAGES_SUFFIX}-{new_token()}")
     try:
         if config.images:
             out.parent.mkdir(parents=True, exist_ok=True)
-            from gi_bench.benchmark.evaluate import _scratch_owner_alive
+            from gi_bench.files import scratch_owner_alive
 
             for stale in out.parent.glob(".tmp-images-*"):  # a killed scoring's scratch (its process is gone)
-                if not _scratch_owner_alive(stale.name):
+                if not scratch_owner_alive(stale.name):
                     discard(stale)
             img_tmp = make_temp_dir(out.parent, "images")
         for sid in info.scene_ids:
@@ -295,7 +294,7 @@ def score_submission(config: ScoreConfig) -> ScoreReport:
         model_s = float(timings["total"]["encoder_s"]) + float(timings["total"]["decoder_s"])
         doc = {
             "schema_version": "1.0", "kind": "gi-bench-results", "gi_bench_version": __version__,
-            "created_utc": datetime.now(UTC).strftime("%Y-%m-%dT%H:%M:%SZ"),
+            "created_utc": utc_now(precise=False),
             "submission_sha256": sha256_file(sub_dir / SUBMISSION_NAME),
             "dataset": {"format_version": info.manifest.format_version, "manifest_sha256": info.manifest_sha256,
                         "preset": info.manifest.preset, "seed": int(info.manifest.seed), "split": split,

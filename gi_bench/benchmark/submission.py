@@ -577,8 +577,7 @@ def write_predictions(path: str | os.PathLike, scene_ids, query_ids, irradiance)
     import pyarrow.compute as pc
     import pyarrow.parquet as pq
 
-    from gi_bench.dataset.atomic import fsync_dir, new_token
-    from gi_bench.dataset.layout import TEMP_PREFIX
+    from gi_bench.files import TEMP_PREFIX, fsync_dir, new_token
 
     path = Path(path)
     if not path.name.endswith(".parquet"):

@@ -733,8 +733,7 @@ def _prepare_out(out: Path, overwrite: bool) -> None:
 
 
 def _commit(files: dict[str, bytes | str], out: Path, write_plot) -> None:
-    from gi_bench.dataset.atomic import discard, fsync_dir, make_temp_dir, new_token
-    from gi_bench.dataset.layout import TRASH_PREFIX
+    from gi_bench.files import TRASH_PREFIX, discard, fsync_dir, make_temp_dir, new_token
 
     out = out.absolute()
     out.parent.mkdir(parents=True, exist_ok=True)

@@ -38,21 +38,10 @@ import socket
 import sys
 import time
 from dataclasses import dataclass, field
-from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any, TextIO
 
 from gi_bench import __version__
-from gi_bench.dataset.atomic import (
-    DirectoryLock,
-    atomic_write_text,
-    check_writable_location,
-    commit_dir,
-    discard,
-    make_temp_dir,
-    new_token,
-    sha256_file,
-)
 from gi_bench.dataset.executors import EXECUTORS, check_dask_address, make_executor, parent_alive
 from gi_bench.dataset.layout import (
     GROUND_TRUTH_NAME,
@@ -89,7 +78,18 @@ from gi_bench.dataset.scene_views import (
 )
 from gi_bench.dataset.schema import FORMAT_VERSION, NOT_A_VIEW
 from gi_bench.errors import GiBenchError, UsageError
+from gi_bench.files import (
+    DirectoryLock,
+    atomic_write_text,
+    check_writable_location,
+    commit_dir,
+    discard,
+    make_temp_dir,
+    new_token,
+    sha256_file,
+)
 from gi_bench.render.backend import RENDER_DEVICES, set_render_device
+from gi_bench.timestamps import utc_now
 
 # How often (seconds) run.json is rewritten while scenes complete, so that a killed run
 # still leaves most of its timings behind without rewriting the log once per scene.
@@ -331,7 +331,7 @@ def generate_scene_task(config: GenerateConfig, split: str, index: int) -> Scene
     from gi_bench.usd import write_usd
 
     t0 = time.perf_counter()
-    started = _utc_now()
+    started = utc_now()
     if config.references:
         set_render_device(config.render_device)  # before this process first loads Mitsuba
     preset = get_preset(config.preset)
@@ -412,7 +412,7 @@ def generate_scene_task(config: GenerateConfig, split: str, index: int) -> Scene
     return SceneResult(sid, split, int(index), meta, time.perf_counter() - t0,
                        reference_timing=None if gt is None else gt.stats.get("timing"),
                        view_timing=None if gt is None else view_timings(views),
-                       started_utc=started, finished_utc=_utc_now(), worker=f"{socket.gethostname()}:{os.getpid()}")
+                       started_utc=started, finished_utc=utc_now(), worker=f"{socket.gethostname()}:{os.getpid()}")
 
 
 def _check_same_scene(final: Path, tmp: Path, meta: SceneMeta) -> None:
@@ -715,10 +715,6 @@ def _view_columns(meta: SceneMeta, run: SceneRun | None) -> dict:
 # --- the dataset -------------------------------------------------------------------------------
 
 
-def _utc_now() -> str:
-    return datetime.now(UTC).strftime("%Y-%m-%dT%H:%M:%S.%fZ")
-
-
 def _build_manifest(layout: DatasetLayout, preset, seed: int, references: bool, plan: list[PlannedScene],
                     metas: dict[str, SceneMeta]) -> Manifest:
     splits: dict[str, list[str]] = {}
@@ -813,7 +809,7 @@ def generate_dataset(config: GenerateConfig, progress: Progress | None = None) -
         if state.differences and not config.overwrite:
             _refuse_differences(layout.root, state.differences)
         record = RunRecord(
-            run_id=new_token(), started_utc=_utc_now(), finished_utc=None, status="running",
+            run_id=new_token(), started_utc=utc_now(), finished_utc=None, status="running",
             host=socket.gethostname(), pid=os.getpid(), executor=config.executor, workers=int(config.workers),
             preset=preset.name, seed=int(config.seed), num_scenes=len(plan), overwrite=bool(config.overwrite),
             gi_bench_version=__version__,
@@ -862,15 +858,15 @@ def generate_dataset(config: GenerateConfig, progress: Progress | None = None) -
             manifest = _build_manifest(layout, preset, config.seed, config.references, plan, metas)
             atomic_write_text(layout.manifest_path, manifest.to_json())
             wall = time.perf_counter() - t0
-            record.status, record.finished_utc, record.wall_s = "completed", _utc_now(), round(wall, 4)
+            record.status, record.finished_utc, record.wall_s = "completed", utc_now(), round(wall, 4)
             run_log.write()
         except KeyboardInterrupt:
-            record.status, record.finished_utc = "interrupted", _utc_now()
+            record.status, record.finished_utc = "interrupted", utc_now()
             run_log.write()
             progress.close()
             raise
         except BaseException:
-            record.status, record.finished_utc = "failed", _utc_now()
+            record.status, record.finished_utc = "failed", utc_now()
             run_log.write()
             progress.close()
             raise

@@ -30,6 +30,8 @@ import re
 from dataclasses import dataclass
 from pathlib import Path
 
+from gi_bench.files import TEMP_PREFIX, TRASH_PREFIX
+
 MANIFEST_NAME = "manifest.json"
 RUN_LOG_NAME = "run.json"
 SCENES_DIR_NAME = "scenes"
@@ -48,8 +50,6 @@ VIEW_FILE_KINDS: tuple[str, ...] = ("json", "exr", "png", "pt_exr", "pt_png")
 VIEW_GROUND_TRUTH_KINDS: tuple[str, ...] = ("exr", "png", "pt_exr", "pt_png")
 _VIEW_ID_RE = re.compile(r"^view_\d{2,}$")
 
-TEMP_PREFIX = ".tmp-"
-TRASH_PREFIX = ".trash-"
 
 _SCENE_ID_RE = re.compile(r"^(train|val|test)_(\d{7,})$")
 

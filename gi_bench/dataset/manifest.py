@@ -213,7 +213,7 @@ class Manifest:
         return problems
 
     def _check_files(self, root: Path) -> list[str]:
-        from gi_bench.dataset.atomic import sha256_file
+        from gi_bench.files import sha256_file
 
         problems: list[str] = []
         for rel, digest in sorted(self.files.items()):

@@ -26,7 +26,6 @@ import shutil
 from dataclasses import dataclass
 from pathlib import Path
 
-from gi_bench.dataset.atomic import atomic_write_text, check_writable_location, discard, make_temp_dir, sha256_file
 from gi_bench.dataset.layout import (
     GROUND_TRUTH_NAME,
     META_NAME,
@@ -36,6 +35,7 @@ from gi_bench.dataset.layout import (
 )
 from gi_bench.dataset.manifest import FileRecord, Manifest, SceneMeta
 from gi_bench.errors import UsageError
+from gi_bench.files import atomic_write_text, check_writable_location, discard, make_temp_dir, sha256_file
 
 # what a public view JSON keeps (everything else is about the withheld ground truth or images)
 PUBLIC_VIEW_KEYS: tuple[str, ...] = ("format_version", "view_id", "view_index", "camera", "resolution",

@@ -100,7 +100,7 @@ def view_rows(results: list, first_query_id: int) -> ViewRows:
 
 def write_scene_views(folder: str | Path, results: list) -> dict[str, FileRecord]:
     """Write every view's files under ``folder/views/``; {scene-relative name: FileRecord}."""
-    from gi_bench.dataset.atomic import sha256_file
+    from gi_bench.files import sha256_file
     from gi_bench.render.views import write_view
 
     folder = Path(folder)

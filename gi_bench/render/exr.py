@@ -35,9 +35,8 @@ from pathlib import Path
 
 import numpy as np
 
-from gi_bench.dataset.atomic import atomic_write_bytes, fsync_dir, new_token
-from gi_bench.dataset.layout import TEMP_PREFIX
 from gi_bench.errors import UsageError
+from gi_bench.files import TEMP_PREFIX, atomic_write_bytes, fsync_dir, new_token
 
 BEAUTY = "beauty"
 LAYOUT_ATTRIBUTE = "gi_bench_layers"

@@ -75,23 +75,12 @@ import time
 import warnings
 from collections.abc import Callable
 from dataclasses import dataclass, field
-from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from gi_bench import __version__
-from gi_bench.dataset.atomic import (
-    atomic_write_text,
-    check_writable_location,
-    discard,
-    fsync_dir,
-    fsync_file,
-    make_temp_dir,
-    new_token,
-    sha256_file,
-)
 from gi_bench.dataset.layout import (
     GROUND_TRUTH_NAME,
     META_NAME,
@@ -106,7 +95,18 @@ from gi_bench.dataset.layout import (
 from gi_bench.dataset.manifest import FileRecord, PointStats, canonical_json, plain
 from gi_bench.dataset.schema import FORMAT_VERSION, NOT_A_VIEW
 from gi_bench.errors import UsageError
+from gi_bench.files import (
+    atomic_write_text,
+    check_writable_location,
+    discard,
+    fsync_dir,
+    fsync_file,
+    make_temp_dir,
+    new_token,
+    sha256_file,
+)
 from gi_bench.render.backend import RENDER_DEVICES, load_mitsuba, set_render_device
+from gi_bench.timestamps import utc_now
 
 DEFAULT_NUM_QUERIES = 65536
 DEFAULT_SCENE_POINTS = 20000
@@ -497,10 +497,6 @@ def _stderr_warning(text: str) -> None:
     print(f"gi-bench: warning: {text}", file=sys.stderr, flush=True)
 
 
-def _utc_now() -> str:
-    return datetime.now(UTC).strftime("%Y-%m-%dT%H:%M:%S.%fZ")
-
-
 # --- the output folder -----------------------------------------------------------------------
 
 
@@ -592,7 +588,7 @@ def render_usd(config: RenderConfig, warn: Callable[[str], None] | None = None) 
     from gi_bench.usd import UsdReadWarning, read_usd, write_usd
 
     warn = warn or _stderr_warning
-    started = _utc_now()
+    started = utc_now()
     t0 = time.perf_counter()
     timing: dict[str, float] = {}
 
@@ -782,7 +778,7 @@ def render_usd(config: RenderConfig, warn: Callable[[str], None] | None = None) 
         lap("write_s", t)
         wall = time.perf_counter() - t0
         run = {
-            "kind": RUN_KIND, "gi_bench_version": __version__, "started_utc": started, "finished_utc": _utc_now(),
+            "kind": RUN_KIND, "gi_bench_version": __version__, "started_utc": started, "finished_utc": utc_now(),
             "host": socket.gethostname(), "pid": os.getpid(), "wall_s": round(wall, 4), "stages": timing,
             "references": gt.stats.get("timing"), "views": view_timings(views), "renderer": backend,
         }

@@ -717,7 +717,7 @@ def write_view(folder: str | Path, result: ViewResult, view_index: int | None = 
     `ViewResult.pt_seconds` are for the caller's run log. The JSON is written last, so a
     view whose JSON exists has all its files.
     """
-    from gi_bench.dataset.atomic import atomic_write_text
+    from gi_bench.files import atomic_write_text
     from gi_bench.render.exr import channel_names, write_exr, write_png_preview
 
     folder = Path(folder)

@@ -91,7 +91,7 @@ def test_an_invalid_submission_is_refused_naming_its_defect(tmp_path, defect, co
                               **{c: pa.array(irr[:, k], pa.float32()) for k, c in
                                  enumerate(("irradiance_r", "irradiance_g", "irradiance_b"))}})
             pq.write_table(table, sub / "predictions.parquet")
-            from gi_bench.dataset.atomic import sha256_file
+            from gi_bench.files import sha256_file
 
             block = {"file": "predictions.parquet", "sha256": sha256_file(sub / "predictions.parquet"),
                      "rows": len(irr)}

@@ -26,8 +26,8 @@ from gi_bench.benchmark.submission import (
     validate_submission,
     write_predictions,
 )
-from gi_bench.dataset.atomic import sha256_file
 from gi_bench.errors import UsageError
+from gi_bench.files import sha256_file
 
 ROOT = Path(__file__).resolve().parents[2]
 SPLIT = "val"

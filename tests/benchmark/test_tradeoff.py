@@ -16,9 +16,9 @@ import pytest
 
 from gi_bench.benchmark import tradeoff as T
 from gi_bench.benchmark.submission import validate_submission, write_predictions
-from gi_bench.dataset.atomic import sha256_file
 from gi_bench.dataset.io import read_ground_truth, read_query_table
 from gi_bench.errors import UsageError
+from gi_bench.files import sha256_file
 
 MAX_SPP = 8
 

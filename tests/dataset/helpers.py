@@ -6,8 +6,8 @@ import subprocess
 import sys
 from pathlib import Path
 
-from gi_bench.dataset.atomic import sha256_file
 from gi_bench.dataset.layout import DatasetLayout
+from gi_bench.files import sha256_file
 
 SCRIPT = Path(sys.executable).with_name("gi-bench")
 GI = [str(SCRIPT)] if SCRIPT.exists() else [sys.executable, "-m", "gi_bench.cli"]

@@ -22,9 +22,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from gi_bench.dataset.atomic import DirectoryLock
 from gi_bench.dataset.layout import LOCK_NAME, SCENE_FILES, DatasetLayout
 from gi_bench.dataset.manifest import Manifest, RunLog, SceneMeta
+from gi_bench.files import DirectoryLock
 from gi_bench.generators.presets import get_preset
 
 from .helpers import GI, expected_scene_files, gi, scene_file_names, scene_hashes, scratch

@@ -6,12 +6,12 @@ import sys
 
 import pytest
 
-from gi_bench.dataset.atomic import sha256_file
 from gi_bench.dataset.generate import GenerateConfig, generate_dataset
 from gi_bench.dataset.layout import GROUND_TRUTH_NAME
 from gi_bench.dataset.manifest import Manifest, SceneMeta
 from gi_bench.dataset.publish import PUBLIC_VIEW_KEYS, publish_dataset
 from gi_bench.errors import UsageError
+from gi_bench.files import sha256_file
 from gi_bench.generators.presets import get_preset
 
 

@@ -25,11 +25,11 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from gi_bench.benchmark.submission import PROBLEM_CODES, Problem, validate_submission, write_predictions
-from gi_bench.dataset.atomic import sha256_file
 from gi_bench.dataset.io import write_queries
 from gi_bench.dataset.layout import QUERIES_NAME, DatasetLayout, scene_id
 from gi_bench.dataset.manifest import Manifest
 from gi_bench.dataset.schema import FORMAT_VERSION
+from gi_bench.files import sha256_file
 
 ROOT = Path(__file__).resolve().parents[2]
 FUZZ = settings(max_examples=40, deadline=None, derandomize=True, database=None,

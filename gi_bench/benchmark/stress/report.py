@@ -5,10 +5,10 @@ from __future__ import annotations
 import html
 import json
 import math
-from datetime import UTC, datetime
 
 from gi_bench.benchmark.stress import REPORT_HTML, REPORT_JSON, REPORT_MD, Check
 from gi_bench.machine import cpu_description
+from gi_bench.timestamps import utc_now
 
 
 def _fmt(v) -> str:
@@ -74,10 +74,10 @@ def text_table(checks: list[Check]) -> str:
 
 def write_report(report, config) -> None:
     from gi_bench import __version__
-    from gi_bench.dataset.atomic import atomic_write_text
+    from gi_bench.files import atomic_write_text
 
     meta = {"profile": config.profile, "seed": config.seed, "models": list(config.models),
-            "created_utc": datetime.now(UTC).strftime("%Y-%m-%dT%H:%M:%SZ"),
+            "created_utc": utc_now(precise=False),
             "machine": cpu_description(),
             "gi_bench_version": __version__, "seconds": report.seconds, "total": len(report.checks),
             "passed": sum(c.passed for c in report.checks), "known": len(report.known), "failed": len(report.failed)}

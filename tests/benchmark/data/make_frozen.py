@@ -24,8 +24,8 @@ FILES = ("queries.parquet", "ground_truth.parquet", "views/view_00.exr", "views/
 def main(source: Path) -> None:
     from gi_bench.benchmark.score import ScoreConfig, score_submission
     from gi_bench.benchmark.submission import write_predictions
-    from gi_bench.dataset.atomic import sha256_file
     from gi_bench.dataset.io import read_ground_truth
+    from gi_bench.files import sha256_file
 
     shutil.rmtree(HERE, ignore_errors=True)
     data = HERE / "dataset"

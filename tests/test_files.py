@@ -6,7 +6,9 @@ import sys
 
 import pytest
 
-from gi_bench.dataset.atomic import (
+from gi_bench.dataset.layout import DatasetLayout, parse_scene_id, scene_id
+from gi_bench.errors import GiBenchError
+from gi_bench.files import (
     DirectoryLock,
     atomic_write_text,
     check_writable_location,
@@ -14,8 +16,6 @@ from gi_bench.dataset.atomic import (
     discard,
     make_temp_dir,
 )
-from gi_bench.dataset.layout import DatasetLayout, parse_scene_id, scene_id
-from gi_bench.errors import GiBenchError
 
 
 def test_scene_ids():
@@ -76,7 +76,7 @@ def test_lock_excludes_another_process(tmp_path):
     with lock:
         code = (
             "import sys\n"
-            "from gi_bench.dataset.atomic import DirectoryLock\n"
+            "from gi_bench.files import DirectoryLock\n"
             "from gi_bench.errors import GiBenchError\n"
             f"try:\n    DirectoryLock({str(tmp_path / '.lock')!r}).acquire()\nexcept GiBenchError:\n    sys.exit(3)\n"
         )
@@ -89,7 +89,7 @@ def test_lock_excludes_another_process(tmp_path):
 
 
 def test_exchange_dirs_swaps_two_folders_in_one_step(tmp_path):
-    from gi_bench.dataset.atomic import exchange_dirs
+    from gi_bench.files import exchange_dirs
 
     (tmp_path / "a").mkdir()
     (tmp_path / "b").mkdir()

@@ -15,8 +15,11 @@ import secrets
 import shutil
 from pathlib import Path
 
-from gi_bench.dataset.layout import TEMP_PREFIX, TRASH_PREFIX
 from gi_bench.errors import GiBenchError
+
+# Scratch names: a file or folder under one of these prefixes is never a finished output.
+TEMP_PREFIX = ".tmp-"
+TRASH_PREFIX = ".trash-"
 
 _HASH_CHUNK = 1 << 20
 
@@ -33,6 +36,23 @@ def sha256_file(path: str | os.PathLike) -> str:
 def new_token() -> str:
     """A short random token for scratch names (unique per process and call)."""
     return f"{os.getpid()}-{secrets.token_hex(4)}"
+
+
+def scratch_owner_alive(name: str) -> bool:
+    """Whether the process that made scratch entry `name` (``...-<pid>-<hex>``, `new_token`) still runs."""
+    parts = name.rsplit("-", 2)
+    if len(parts) != 3 or not parts[1].isdigit():
+        return False  # not a name gi-bench makes: scratch of unknown origin
+    pid = int(parts[1])
+    if pid == os.getpid():
+        return True
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    return True
 
 
 def fsync_dir(path: str | os.PathLike) -> None:
