@@ -6,7 +6,7 @@ STAMP := $(VENV)/.installed
 
 BROWSER_STAMP := $(VENV)/.browser
 
-.PHONY: install browser demo test lint perf clean
+.PHONY: install browser demo test lint docs perf clean
 
 install: $(STAMP)
 
@@ -45,6 +45,10 @@ test: install browser
 
 lint: install
 	$(BIN)/ruff check .
+
+# docs/cli.md is generated from the parser (tests/test_cli_docs.py fails when it is out of date).
+docs: install
+	$(BIN)/python -m gi_bench.cli.docs > docs/cli.md.tmp && mv docs/cli.md.tmp docs/cli.md
 
 perf: install
 	$(BIN)/python perf/run_all.py

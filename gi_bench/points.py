@@ -25,9 +25,9 @@ Validity ("in air")
 -------------------
 Exposed faces can still touch other geometry: the floor under a cabinet, a box side pressed
 against a wall, a face inside a wall. Points there see (almost) nothing and wreck relative
-metrics (MITSUBA-NOTES, "Pitfalls seen"), and a point exactly on a concave edge loses half
-of its gather rays. So a candidate ``p`` with unit normal ``n`` is kept iff none of the five
-probes
+metrics (a near-zero reference makes any relative error huge), and a point exactly on a
+concave edge loses half of its gather rays. So a candidate ``p`` with unit normal ``n`` is
+kept iff none of the five probes
 
     p + e·n,   p + e·n ± e·t1,   p + e·n ± e·t2        (e = EDGE_OFFSET = 2 mm)
 

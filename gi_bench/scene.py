@@ -1,7 +1,7 @@
 """Backend-free typed scene model: Mesh, Material, Light, Camera, Room, solids, Scene.
 
-Everything here is numpy only; no `pxr`, `mitsuba` or `torch`. Conventions (DESIGN.md):
-right-handed, Z up, metres; colours linear Rec.709; radiance in W·sr⁻¹·m⁻².
+Everything here is numpy only; no `pxr`, `mitsuba` or `torch`. Conventions (the data contract of
+docs/ARCHITECTURE.md): right-handed, Z up, metres; colours linear Rec.709; radiance in W·sr⁻¹·m⁻².
 
 Geometry rules every producer of a Scene follows:
 

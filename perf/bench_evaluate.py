@@ -53,7 +53,7 @@ def main() -> None:
     with tempfile.TemporaryDirectory() as tmp:
         data = Path(args.data) if args.data else Path(tmp) / "tiny"
         if not args.data:
-            from gi_bench.dataset.generate import GenerateConfig, generate_dataset
+            from gi_bench.pipeline.generate import GenerateConfig, generate_dataset
 
             generate_dataset(GenerateConfig(out=data, preset="tiny", seed=0))
         info = open_split(data, args.split, require_ground_truth=False)

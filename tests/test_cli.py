@@ -9,13 +9,11 @@ import sys
 from pathlib import Path
 
 import pytest
-
-SCRIPT = Path(sys.executable).with_name("gi-bench")
-GI = [str(SCRIPT)] if SCRIPT.exists() else [sys.executable, "-m", "gi_bench.cli"]
+from helpers.cli import gi as run_gi
 
 
 def gi(*args, timeout=120, cwd=None) -> subprocess.CompletedProcess:
-    return subprocess.run([*GI, *map(str, args)], capture_output=True, text=True, timeout=timeout, cwd=cwd)
+    return run_gi(*args, timeout=timeout, cwd=cwd)
 
 
 @pytest.mark.parametrize("argv", [["--help"], ["generate", "--help"], ["demo", "--help"]])

@@ -64,6 +64,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from gi_bench.errors import GiBenchError, UsageError
+from gi_bench.progress import Progress, auto_progress
 from gi_bench.timestamps import utc_now
 
 LOG_COLUMNS = ("step", "lr", "train_loss", "grad_norm", "val_loss", "val_psnr_log1p", "wall_s")
@@ -296,35 +297,7 @@ def constant_baseline(train_info, val_info, max_queries, device, dist_info=None)
 
 
 # ----------------------------------------------------------------------------------------------
-# progress and logs
-
-
-class _Progress:
-    def __init__(self, enabled: bool, bar: bool, total: int, start: int) -> None:
-        self.enabled = enabled
-        self.bar = None
-        if enabled and bar:
-            from tqdm import tqdm
-
-            self.bar = tqdm(total=total, initial=start, unit="step", dynamic_ncols=True, file=sys.stderr)
-
-    def step(self, loss: float | None) -> None:
-        if self.bar is not None:
-            self.bar.update(1)
-            if loss is not None:
-                self.bar.set_postfix(loss=f"{loss:.4f}")
-
-    def line(self, text: str) -> None:
-        if not self.enabled:
-            return
-        if self.bar is not None:
-            self.bar.write(f"gi-bench: {text}", file=sys.stderr)
-        else:
-            print(f"gi-bench: {text}", file=sys.stderr, flush=True)
-
-    def close(self) -> None:
-        if self.bar is not None:
-            self.bar.close()
+# logs
 
 
 def _write_log(path: Path, rows: list[dict]) -> None:
@@ -496,8 +469,9 @@ def train(config: TrainConfig, dist_info: _Dist | None = None) -> TrainResult:
         use_amp = config.amp and device.type == "cuda"
         loss_fn = _loss_fn()
         params = [p for p in model.parameters() if p.requires_grad]
-        bar = config.progress if config.progress is not None else sys.stderr.isatty()
-        progress = _Progress(dist_info.is_main, bar, config.steps, start)
+        # None: a bar when stderr is a terminal; ranks other than the main one are quiet
+        progress = auto_progress(config.progress, unit="step", desc=None) if dist_info.is_main else Progress()
+        progress.start(config.steps, start)
         baseline = (constant_baseline(train_info, val_info, config.val_queries_per_scene, device, dist_info)
                     if val_info is not None else None)
         if baseline is not None:
@@ -574,7 +548,7 @@ def train(config: TrainConfig, dist_info: _Dist | None = None) -> TrainResult:
             if row is not None:
                 row["wall_s"] = round(wall(), 3)
                 rows.append(row)
-            progress.step(row["train_loss"] if row else None)
+            progress.step(f"loss={row['train_loss']:.4f}" if row else None)
             if step % config.checkpoint_every == 0 or step == stop:
                 save(step)
         if step == start:  # nothing to do (already at the target step): still leave a complete record

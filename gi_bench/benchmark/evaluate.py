@@ -45,7 +45,6 @@ import hashlib
 import json
 import os
 import shutil
-import sys
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -53,6 +52,7 @@ from pathlib import Path
 import numpy as np
 
 from gi_bench.errors import UsageError
+from gi_bench.progress import LogProgress, Progress, bar
 from gi_bench.timestamps import utc_now
 
 BUILTIN_MODELS = ("constant", "oracle")
@@ -260,6 +260,7 @@ class _OracleRunner(_Runner):
         self.data = data
 
     def encode(self, scene):
+        from gi_bench.dataset.align import align_query_ids
         from gi_bench.dataset.io import read_ground_truth
         from gi_bench.dataset.layout import GROUND_TRUTH_NAME, DatasetLayout
 
@@ -268,7 +269,9 @@ class _OracleRunner(_Runner):
             raise UsageError(f"scene {scene.scene_id} has no {GROUND_TRUTH_NAME}, so the oracle cannot run; "
                              "evaluate the oracle on a split with references")
         gt = read_ground_truth(path)
-        pos = _positions(gt["query_id"], scene.query_id, scene.scene_id)
+        pos = align_query_ids(gt["query_id"], scene.query_id,
+                              f"scene {scene.scene_id}: the ground truth lacks some query ids of queries.parquet; "
+                              "regenerate the scene's references")
         return gt["irradiance"][pos].astype(np.float32)
 
     def decode(self, state, queries, rows):
@@ -285,17 +288,6 @@ class _OracleRunner(_Runner):
 
     def identity(self) -> dict:
         return {"model": "oracle"}
-
-
-def _positions(sorted_source_ids: np.ndarray, wanted: np.ndarray, sid: str) -> np.ndarray:
-    order = np.argsort(sorted_source_ids, kind="stable")
-    ids = sorted_source_ids[order]
-    pos = np.searchsorted(ids, wanted)
-    clipped = np.minimum(pos, max(len(ids) - 1, 0))
-    if len(ids) == 0 or not np.array_equal(ids[clipped], wanted):
-        raise UsageError(f"scene {sid}: the ground truth lacks some query ids of queries.parquet; regenerate the "
-                         "scene's references")
-    return order[clipped]
 
 
 def _sha256(path: Path) -> str:
@@ -519,17 +511,10 @@ def hardware_block(device) -> dict:
             "memory_bytes": int(psutil.virtual_memory().total)}
 
 
-def _say(config: EvaluateConfig, text: str) -> None:
-    if config.progress is False:
-        return
-    stream = config.progress if config.progress is not None else sys.stderr
-    print(text, file=stream, flush=True)
-
-
-def _bar(k: int, total: int, width: int = 20) -> str:
-    """``[#########-----------] 3/7``: the progress of the scene loop."""
-    filled = round(width * k / max(total, 1))
-    return f"[{'#' * filled}{'-' * (width - filled)}] {k}/{total}"
+def _progress(config: EvaluateConfig) -> Progress:
+    """The scene loop's reporter: ``gi-bench: ...`` lines to `config.progress` (default: stderr); quiet when it
+    is False."""
+    return Progress() if config.progress is False else LogProgress(config.progress)
 
 
 def _partial_identity(runner: _Runner, info, config: EvaluateConfig, device) -> dict:
@@ -646,8 +631,9 @@ def run_evaluate(config: EvaluateConfig) -> EvaluateReport:
     identity = _partial_identity(runner, info, config, device)
     partial, done = _prepare_out(out, identity, config.overwrite)
     resumed = len(done & set(info.scene_ids))
+    progress = _progress(config)
     if resumed:
-        _say(config, f"gi-bench: resuming: {resumed} of {len(info.scene_ids)} scenes already evaluated in {str(out)!r}")
+        progress.line(f"resuming: {resumed} of {len(info.scene_ids)} scenes already evaluated in {str(out)!r}")
 
     total = len(info.scene_ids)
     for k, sid in enumerate(info.scene_ids, 1):
@@ -658,8 +644,8 @@ def run_evaluate(config: EvaluateConfig) -> EvaluateReport:
         pred, timing = run_scene(runner, scene, device, config.batch_queries)
         timing.wall_s = time.perf_counter() - t0
         _save_partial(partial, sid, pred, scene.query_id, timing)
-        _say(config, f"gi-bench: {_bar(k, total)} {sid}: {timing.queries} queries, encoder {timing.encoder_s:.3f} s, "
-                     f"decoder {timing.decoder_s:.3f} s, peak {timing.peak_memory_bytes / 2**20:.1f} MiB")
+        progress.line(f"{bar(k, total)} {sid}: {timing.queries} queries, encoder {timing.encoder_s:.3f} s, "
+                      f"decoder {timing.decoder_s:.3f} s, peak {timing.peak_memory_bytes / 2**20:.1f} MiB")
         del scene, pred
 
     # Assemble the submission from the kept scenes.

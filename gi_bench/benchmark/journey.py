@@ -80,7 +80,7 @@ def run_demo(out: str | Path, workers: int = 1, overwrite: bool = False, executo
     from gi_bench.benchmark.scaling import ScalingConfig, run_scaling
     from gi_bench.benchmark.score import results_table
     from gi_bench.benchmark.tradeoff import TradeoffConfig, format_table, run_tradeoff
-    from gi_bench.dataset.generate import GenerateConfig, generate_dataset
+    from gi_bench.pipeline.generate import GenerateConfig, generate_dataset
 
     out = Path(out).expanduser().absolute()
     if out.exists() and not out.is_dir():
@@ -139,7 +139,7 @@ def run_demo(out: str | Path, workers: int = 1, overwrite: bool = False, executo
         stress_doc = json.loads((stress_dir / "stress.json").read_text())
         passed, total = stress_doc["passed"], stress_doc["total"]
     else:
-        from gi_bench.benchmark.stress import StressConfig, default_models, run_stress
+        from gi_bench.benchmark.stress.suite import StressConfig, default_models, run_stress
 
         _say("5/6 stress: the quick profile of the numerical-stability suite")
         stressed = run_stress(StressConfig(out=stress_dir, models=tuple(default_models()), profile="quick",

@@ -27,7 +27,6 @@ this module at start-up.
 
 from __future__ import annotations
 
-import argparse
 import csv
 import html
 import json
@@ -1028,36 +1027,3 @@ def _write_site(site: Path, out: Path, entries: list[_Entry], tradeoff: Path | N
     return LeaderboardReport(out=out, index=out / INDEX_NAME, methods=[r["label"] for r in rows],
                              split=str(dataset["split"]), scenes=len(scenes), images=assets.images,
                              missing_images=assets.missing, plots=plots, notes=notes)
-
-
-# --- command line --------------------------------------------------------------------------------
-
-
-def add_parser(sub) -> argparse.ArgumentParser:
-    """Add the `leaderboard` subcommand to an argparse subparsers object."""
-    p = sub.add_parser(
-        "leaderboard", help="build a static leaderboard page (sortable table, plots, per-scene drill-down)",
-        description="Build SITE_DIR/index.html from results.json files (gi-bench score) of one dataset and split: "
-                    "a sortable table of every metric with its noise floor, time per scene and per megapixel, peak "
-                    "memory, hardware and parameters; the trade-off and scaling plots; per-scene drill-down with "
-                    "reference/prediction/error images. Opens from disk, no server or network needed.",
-    )
-    p.add_argument("results", nargs="+", metavar="RESULTS.json", help="results files written by gi-bench score")
-    p.add_argument("--out", required=True, metavar="SITE_DIR", help="folder to write the site into")
-    p.add_argument("--tradeoff", default=None, metavar="DIR", help="the --out folder of gi-bench tradeoff")
-    p.add_argument("--scaling", default=None, metavar="DIR", help="the --out folder of gi-bench scaling")
-    p.add_argument("--stress", default=None, metavar="DIR", help="the --out folder of gi-bench stress")
-    p.add_argument("--overwrite", action="store_true", help="replace SITE_DIR if it is a previous leaderboard")
-    p.set_defaults(func=cmd_leaderboard)
-    return p
-
-
-def cmd_leaderboard(args: argparse.Namespace) -> int:
-    report = build_leaderboard(
-        [Path(p) for p in args.results], Path(args.out),
-        tradeoff=Path(args.tradeoff) if args.tradeoff else None,
-        scaling=Path(args.scaling) if args.scaling else None,
-        overwrite=args.overwrite, stress=Path(args.stress) if args.stress else None,
-    )
-    print(report.summary_line())
-    return 0

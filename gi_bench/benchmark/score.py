@@ -30,7 +30,7 @@ from __future__ import annotations
 import json
 import math
 import os
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -90,6 +90,8 @@ def _values(d: dict) -> dict:
 
 
 def _read_scene(data: Path, sid: str, pred_qid: np.ndarray, pred_irr: np.ndarray):
+    """(the scene's query table, and aligned to its rows: reference irradiance, its standard error, the
+    predicted irradiance); `UsageError` when the references or the predictions lack some query id."""
     from gi_bench.dataset.io import read_ground_truth, read_query_table
     from gi_bench.dataset.layout import GROUND_TRUTH_NAME, QUERIES_NAME, DatasetLayout
 
@@ -106,19 +108,16 @@ def _read_scene(data: Path, sid: str, pred_qid: np.ndarray, pred_irr: np.ndarray
 
 
 def _align(source_ids: np.ndarray, wanted: np.ndarray, sid: str, what: str) -> np.ndarray:
-    order = np.argsort(source_ids, kind="stable")
-    ids = source_ids[order]
-    pos = np.minimum(np.searchsorted(ids, wanted), max(len(ids) - 1, 0))
-    if len(ids) == 0 or not np.array_equal(ids[pos], wanted):
-        raise UsageError(f"scene {sid}: the {what} lack some query ids of queries.parquet; regenerate the scene "
-                         f"or rewrite the {what}")
-    return order[pos]
+    from gi_bench.dataset.align import align_query_ids
+
+    return align_query_ids(source_ids, wanted, f"scene {sid}: the {what} lack some query ids of queries.parquet; "
+                                               f"regenerate the scene or rewrite the {what}")
 
 
 def _view_inputs(data: Path, sid: str, table, pred: np.ndarray, gt: np.ndarray, sigma: np.ndarray):
     """{view_id: (pred image, reference image, mask, albedo, (rows' py, px), gt rows, sigma rows)}."""
+    from gi_bench.dataset.exr import read_exr
     from gi_bench.dataset.layout import DatasetLayout, view_file_names, view_id
-    from gi_bench.render.exr import read_exr
     from gi_bench.render.views import PIXEL_QUERY
 
     layout = DatasetLayout(data)
@@ -191,6 +190,7 @@ def _write_images(folder: Path, sid: str, views: dict) -> dict:
 
 
 def _predictions_by_scene(path: Path) -> dict[str, tuple[np.ndarray, np.ndarray]]:
+    """{scene id: (query ids [M] uint32, irradiance [M, 3] float32)} of a predictions file, in file order."""
     import pyarrow.compute as pc
     import pyarrow.parquet as pq
 
@@ -210,128 +210,186 @@ def _predictions_by_scene(path: Path) -> dict[str, tuple[np.ndarray, np.ndarray]
             for i in range(len(names))}
 
 
+@dataclass
+class _Scores:
+    """What scoring the scenes of the split produced, before the split's means."""
+
+    query_inputs: dict = field(default_factory=dict)  # {scene: (pred, gt, sigma)} of its sampled surface queries
+    view_scores: dict = field(default_factory=dict)  # {scene: {image metric: mean over its views}}
+    view_floors: dict = field(default_factory=dict)  # {scene: {image metric: its noise floor}}
+    absent: dict = field(default_factory=dict)  # metrics a scene cannot have, and why
+    images: dict = field(default_factory=dict)  # {scene: {view: {kind: PNG path in the images folder}}}
+
+
 def score_submission(config: ScoreConfig) -> ScoreReport:
     """Validate and score the submission against the dataset; write results.json (and view PNGs)."""
-
-    from gi_bench import __version__
-    from gi_bench.benchmark.submission import (
-        SUBMISSION_NAME,
-        read_json_document,
-        validate_results_document,
-        validate_submission,
-    )
-    from gi_bench.dataset.torch_data import open_split
-    from gi_bench.files import atomic_write_text, commit_dir, discard, make_temp_dir, sha256_file
-    from gi_bench.metrics.aggregate import aggregate_queries, mean_over_scenes, scene_seed
-    from gi_bench.metrics.image import IMAGE_METRICS
-    from gi_bench.metrics.query import QUERY_METRICS
+    from gi_bench.files import commit_dir, discard, new_token
 
     sub_dir = Path(config.submission)
     data = Path(config.data).expanduser().absolute()
     out = Path(config.out)
-    if out.exists() and not config.overwrite:
+    _check_out(out, config.overwrite)
+    sub, info = _open_valid_submission(sub_dir, data)
+    preds = _predictions_by_scene(sub_dir / sub["predictions"]["file"])
+    images_dir = out.with_name(f"{out.stem}{IMAGES_SUFFIX}-{new_token()}")
+    img_tmp = None
+    try:
+        if config.images:
+            img_tmp = _images_scratch(out)
+        scores = _score_scenes(data, info.scene_ids, preds, img_tmp)
+        doc = _results_document(sub_dir, sub, info, scores, images_dir)
+        if img_tmp is not None:
+            commit_dir(img_tmp, images_dir)
+            img_tmp = None
+        _write_results(out, doc, images_dir)
+    finally:
+        if img_tmp is not None:
+            discard(img_tmp)
+    return ScoreReport(out=out, results=doc)
+
+
+def _check_out(out: Path, overwrite: bool) -> None:
+    """Refuse an existing results file (unless `overwrite`) and a name that is not ``*.json``."""
+    if out.exists() and not overwrite:
         raise UsageError(f"{str(out)!r} already exists; pass --overwrite to replace it or choose another --out")
     if out.suffix != ".json":
         raise UsageError(f"--out {str(out)!r} must be a .json file name, e.g. results.json")
+
+
+def _open_valid_submission(sub_dir: Path, data: Path):
+    """Validate the submission against the dataset (refused with its first problem and the count), then return
+    (its submission.json, the split it was made for, opened with its ground truth)."""
+    from gi_bench.benchmark.submission import SUBMISSION_NAME, read_json_document, validate_submission
+    from gi_bench.dataset.torch_data import open_split
+
     problems = validate_submission(sub_dir, data)
     if problems:
         raise UsageError(f"{str(sub_dir)!r} is not a valid submission ({len(problems)} problem(s), first: "
                          f"{problems[0].code}: {problems[0].message}); run gi-bench validate {sub_dir} --data {data} "
                          "to see them all")
     sub, _ = read_json_document(sub_dir / SUBMISSION_NAME, SUBMISSION_NAME)
-    split = sub["dataset"]["split"]
-    info = open_split(data, split, require_ground_truth=True, purpose="score against")
-    preds = _predictions_by_scene(sub_dir / sub["predictions"]["file"])
+    info = open_split(data, sub["dataset"]["split"], require_ground_truth=True, purpose="score against")
+    return sub, info
 
-    query_inputs, view_scores, view_floor_scores, absent, images = {}, {}, {}, {}, {}
-    img_tmp = None
-    from gi_bench.files import new_token
 
-    images_dir = out.with_name(f"{out.stem}{IMAGES_SUFFIX}-{new_token()}")
-    try:
-        if config.images:
-            out.parent.mkdir(parents=True, exist_ok=True)
-            from gi_bench.files import scratch_owner_alive
+def _images_scratch(out: Path) -> Path:
+    """A fresh scratch folder for the view PNGs beside `out`, after removing the scratch of killed scorings
+    (those whose process is gone)."""
+    from gi_bench.files import discard, make_temp_dir, scratch_owner_alive
 
-            for stale in out.parent.glob(".tmp-images-*"):  # a killed scoring's scratch (its process is gone)
-                if not scratch_owner_alive(stale.name):
-                    discard(stale)
-            img_tmp = make_temp_dir(out.parent, "images")
-        for sid in info.scene_ids:
-            table, gt, sigma, pred = _read_scene(data, sid, *preds[sid])
-            surface = table.surface
-            if surface.any():
-                query_inputs[sid] = (pred[surface], gt[surface], sigma[surface])
-            views = _view_inputs(data, sid, table, pred, gt, sigma)
-            if views:
-                from gi_bench.metrics.aggregate import aggregate_views
+    out.parent.mkdir(parents=True, exist_ok=True)
+    for stale in out.parent.glob(".tmp-images-*"):
+        if not scratch_owner_alive(stale.name):
+            discard(stale)
+    return make_temp_dir(out.parent, "images")
 
-                agg = aggregate_views({sid: {v: (p, r, m) for v, (p, r, m, *_x) in views.items()}})
-                view_scores[sid] = agg["per_scene"][sid]
-                absent.update(agg["absent"])
-                view_floor_scores[sid] = _view_floors(views, scene_seed(NOISE_SEED + 1, sid))
-                if img_tmp is not None:
-                    images[sid] = _write_images(img_tmp, sid, views)
-        q = aggregate_queries(query_inputs, seed=NOISE_SEED) if query_inputs else None
 
-        per_scene, floors = {}, {}
-        for sid in info.scene_ids:
-            per_scene[sid] = _values({**(q["per_scene"].get(sid, {}) if q else {}), **view_scores.get(sid, {})})
-            floors[sid] = _values({**(q["per_scene_noise_floor"].get(sid, {}) if q else {}),
-                                   **view_floor_scores.get(sid, {})})
-        means = {**(q["mean"] if q else {}), **(mean_over_scenes(view_scores, IMAGE_METRICS)[0] if view_scores else {})}
-        floor_means = {**(q["noise_floor"] if q else {}),
-                       **(mean_over_scenes(view_floor_scores, IMAGE_METRICS)[0] if view_floor_scores else {})}
-        info_block = {}
-        for kind, registry in (("query", QUERY_METRICS), ("view", IMAGE_METRICS)):
-            for name, spec in registry.items():
-                if name in means:
-                    info_block[name] = {"higher_is_better": bool(spec.higher_is_better),
-                                        "description": spec.description, "unit": spec.unit, "kind": kind}
-        timings = sub["timings"]
-        queries = int(sum(int(t.get("queries", 0)) for t in timings["scenes"].values())) \
-            or int(sub["predictions"]["rows"])
-        model_s = float(timings["total"]["encoder_s"]) + float(timings["total"]["decoder_s"])
-        doc = {
-            "schema_version": "1.0", "kind": "gi-bench-results", "gi_bench_version": __version__,
-            "created_utc": utc_now(precise=False),
-            "submission_sha256": sha256_file(sub_dir / SUBMISSION_NAME),
-            "dataset": {"format_version": info.manifest.format_version, "manifest_sha256": info.manifest_sha256,
-                        "preset": info.manifest.preset, "seed": int(info.manifest.seed), "split": split,
-                        "scenes": len(info.scene_ids)},
-            "model": dict(sub["model"]),
-            "metrics": {"per_scene": per_scene, "mean": _values(means)},
-            "noise_floors": {"per_scene": floors, "mean": _values(floor_means)},
-            "metric_info": info_block,
-            "absent": absent,
-            "submission": {
-                "hardware": sub["hardware"],
-                "timings": {"total": timings["total"],
-                            "scenes": {s: {k: t[k] for k in ("encoder_s", "decoder_s", "peak_memory_bytes", "queries")
-                                           if k in t} for s, t in timings["scenes"].items()}},
-                "training_data": sub["training_data"],
-                "queries": queries,
-                "seconds_per_scene": model_s / max(1, len(info.scene_ids)),
-                "seconds_per_megaquery": model_s / (queries / 1e6) if queries else None,
-            },
-        }
-        if images:
-            doc["images"] = {sid: {vid: {k: f"{images_dir.name}/{p}" for k, p in names.items()}
-                                   for vid, names in v.items()} for sid, v in images.items()}
-        bad = validate_results_document(doc, "results.json")
-        if bad:
-            raise RuntimeError(f"gi-bench built invalid results ({len(bad)} problems, first: {bad[0]})")
-        if img_tmp is not None:
-            commit_dir(img_tmp, images_dir)
-            img_tmp = None
-        atomic_write_text(out, json.dumps(doc, indent=1) + "\n")
-        for old in out.parent.glob(f"{out.stem}{IMAGES_SUFFIX}*"):  # earlier scorings' images (and orphans)
-            if old.is_dir() and old.name != images_dir.name:
-                discard(old)
-    finally:
-        if img_tmp is not None:
-            discard(img_tmp)
-    return ScoreReport(out=out, results=doc)
+def _score_scenes(data: Path, scene_ids: list[str], preds: dict, img_tmp: Path | None) -> _Scores:
+    """Per scene: align the predictions and the references to its queries, keep the sampled surface queries
+    for the query metrics, score every view with its noise floors, and (with `img_tmp`) write its PNGs."""
+    from gi_bench.metrics.aggregate import aggregate_views, scene_seed
+
+    scores = _Scores()
+    for sid in scene_ids:
+        table, gt, sigma, pred = _read_scene(data, sid, *preds[sid])
+        surface = table.surface
+        if surface.any():
+            scores.query_inputs[sid] = (pred[surface], gt[surface], sigma[surface])
+        views = _view_inputs(data, sid, table, pred, gt, sigma)
+        if views:
+            agg = aggregate_views({sid: {v: (p, r, m) for v, (p, r, m, *_x) in views.items()}})
+            scores.view_scores[sid] = agg["per_scene"][sid]
+            scores.absent.update(agg["absent"])
+            scores.view_floors[sid] = _view_floors(views, scene_seed(NOISE_SEED + 1, sid))
+            if img_tmp is not None:
+                scores.images[sid] = _write_images(img_tmp, sid, views)
+    return scores
+
+
+def _metric_blocks(scores: _Scores, scene_ids: list[str]) -> tuple[dict, dict, dict]:
+    """results.json's ``metrics`` and ``noise_floors`` (per scene and the split's means: the query metrics
+    with their Monte Carlo floors, then the view metrics) and ``metric_info`` of every metric present."""
+    from gi_bench.metrics.aggregate import aggregate_queries, mean_over_scenes
+    from gi_bench.metrics.image import IMAGE_METRICS
+    from gi_bench.metrics.query import QUERY_METRICS
+
+    q = aggregate_queries(scores.query_inputs, seed=NOISE_SEED) if scores.query_inputs else None
+    per_scene, floors = {}, {}
+    for sid in scene_ids:
+        per_scene[sid] = _values({**(q["per_scene"].get(sid, {}) if q else {}), **scores.view_scores.get(sid, {})})
+        floors[sid] = _values({**(q["per_scene_noise_floor"].get(sid, {}) if q else {}),
+                               **scores.view_floors.get(sid, {})})
+    means = {**(q["mean"] if q else {}),
+             **(mean_over_scenes(scores.view_scores, IMAGE_METRICS)[0] if scores.view_scores else {})}
+    floor_means = {**(q["noise_floor"] if q else {}),
+                   **(mean_over_scenes(scores.view_floors, IMAGE_METRICS)[0] if scores.view_floors else {})}
+    info_block = {}
+    for kind, registry in (("query", QUERY_METRICS), ("view", IMAGE_METRICS)):
+        for name, spec in registry.items():
+            if name in means:
+                info_block[name] = {"higher_is_better": bool(spec.higher_is_better),
+                                    "description": spec.description, "unit": spec.unit, "kind": kind}
+    return ({"per_scene": per_scene, "mean": _values(means)}, {"per_scene": floors, "mean": _values(floor_means)},
+            info_block)
+
+
+def _submission_block(sub: dict, scenes: int) -> dict:
+    """results.json's ``submission``: the hardware, the timings, the training data and the model's speed."""
+    timings = sub["timings"]
+    queries = int(sum(int(t.get("queries", 0)) for t in timings["scenes"].values())) \
+        or int(sub["predictions"]["rows"])
+    model_s = float(timings["total"]["encoder_s"]) + float(timings["total"]["decoder_s"])
+    return {
+        "hardware": sub["hardware"],
+        "timings": {"total": timings["total"],
+                    "scenes": {s: {k: t[k] for k in ("encoder_s", "decoder_s", "peak_memory_bytes", "queries")
+                                   if k in t} for s, t in timings["scenes"].items()}},
+        "training_data": sub["training_data"],
+        "queries": queries,
+        "seconds_per_scene": model_s / max(1, scenes),
+        "seconds_per_megaquery": model_s / (queries / 1e6) if queries else None,
+    }
+
+
+def _results_document(sub_dir: Path, sub: dict, info, scores: _Scores, images_dir: Path) -> dict:
+    """The results.json document, checked against its schema (an invalid one is gi-bench's bug: RuntimeError)."""
+    from gi_bench import __version__
+    from gi_bench.benchmark.submission import SUBMISSION_NAME, validate_results_document
+    from gi_bench.files import sha256_file
+
+    metrics, noise_floors, metric_info = _metric_blocks(scores, info.scene_ids)
+    doc = {
+        "schema_version": "1.0", "kind": "gi-bench-results", "gi_bench_version": __version__,
+        "created_utc": utc_now(precise=False),
+        "submission_sha256": sha256_file(sub_dir / SUBMISSION_NAME),
+        "dataset": {"format_version": info.manifest.format_version, "manifest_sha256": info.manifest_sha256,
+                    "preset": info.manifest.preset, "seed": int(info.manifest.seed), "split": sub["dataset"]["split"],
+                    "scenes": len(info.scene_ids)},
+        "model": dict(sub["model"]),
+        "metrics": metrics,
+        "noise_floors": noise_floors,
+        "metric_info": metric_info,
+        "absent": scores.absent,
+        "submission": _submission_block(sub, len(info.scene_ids)),
+    }
+    if scores.images:
+        doc["images"] = {sid: {vid: {k: f"{images_dir.name}/{p}" for k, p in names.items()}
+                               for vid, names in v.items()} for sid, v in scores.images.items()}
+    bad = validate_results_document(doc, "results.json")
+    if bad:
+        raise RuntimeError(f"gi-bench built invalid results ({len(bad)} problems, first: {bad[0]})")
+    return doc
+
+
+def _write_results(out: Path, doc: dict, images_dir: Path) -> None:
+    """Write results.json atomically, then remove the images folders of earlier scorings (and orphans), so that
+    a crash at any moment leaves a results.json whose images are its own."""
+    from gi_bench.files import atomic_write_text, discard
+
+    atomic_write_text(out, json.dumps(doc, indent=1) + "\n")
+    for old in out.parent.glob(f"{out.stem}{IMAGES_SUFFIX}*"):
+        if old.is_dir() and old.name != images_dir.name:
+            discard(old)
 
 
 # --- printing ------------------------------------------------------------------------------------

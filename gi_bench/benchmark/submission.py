@@ -21,7 +21,6 @@ copies of ``leaderboard_schema/``, a test keeps them so), so an installed gi-ben
 
 from __future__ import annotations
 
-import argparse
 import hashlib
 import json
 import os
@@ -648,34 +647,23 @@ def write_predictions(path: str | os.PathLike, scene_ids, query_ids, irradiance)
     return {"file": path.name, "sha256": digest, "rows": int(m)}
 
 
-# --- command line --------------------------------------------------------------------------------
+# --- what `gi-bench validate` prints -------------------------------------------------------------
 
 
-def validate_main(args: list[str]) -> int:
-    """`gi-bench validate SUBMISSION_DIR [--data DIR]`: every problem on stderr, exit 2 on any, else 0."""
-    parser = argparse.ArgumentParser(
-        prog="gi-bench validate",
-        description="Check a submission folder (submission.json + predictions Parquet) against "
-                    "leaderboard_schema/ and, with --data, against the dataset's queries. "
-                    "Reports every problem; exit code 2 on any.")
-    parser.add_argument("submission_dir", metavar="SUBMISSION_DIR")
-    parser.add_argument("--data", metavar="DIR", default=None, help="the dataset folder the predictions are for")
-    try:
-        ns = parser.parse_args(args)
-    except SystemExit as exc:  # argparse already printed its message (or --help)
-        return int(exc.code or 0)
+def print_validation(sub_dir: str | os.PathLike, data_dir: str | os.PathLike | None = None) -> int:
+    """`gi-bench validate SUBMISSION_DIR [--data DIR]`: every problem on stderr and 2, else the OK line and 0."""
     notes: list[str] = []
-    problems = validate_submission(ns.submission_dir, ns.data, notes=notes)
+    problems = validate_submission(sub_dir, data_dir, notes=notes)
     for p in problems:
         print(f"gi-bench: error: {p.code}: {p.message}", file=sys.stderr)
     if problems:
-        print(f"gi-bench: error: {str(ns.submission_dir)!r} is not a valid submission "
+        print(f"gi-bench: error: {str(sub_dir)!r} is not a valid submission "
               f"({_plural(len(problems), 'problem')})", file=sys.stderr)
         return 2
-    sub, _ = read_json_document(Path(ns.submission_dir) / SUBMISSION_NAME, SUBMISSION_NAME)
+    sub, _ = read_json_document(Path(sub_dir) / SUBMISSION_NAME, SUBMISSION_NAME)
     rows = _get(sub, "predictions", "rows")
     scenes = _get(sub, "timings", "scenes") or {}
-    line = (f"gi-bench: OK: {str(ns.submission_dir)!r} is a valid submission: model {_get(sub, 'model', 'name')!r} "
+    line = (f"gi-bench: OK: {str(sub_dir)!r} is a valid submission: model {_get(sub, 'model', 'name')!r} "
             f"{_get(sub, 'model', 'version')!r}, split {_get(sub, 'dataset', 'split')!r}, {rows} rows, "
             f"{_plural(len(scenes), 'scene')}")
     print(line + (f"; {notes[0]}" if notes else ""))

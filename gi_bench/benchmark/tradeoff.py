@@ -86,7 +86,6 @@ can import it at start-up; numpy, pyarrow, Mitsuba and matplotlib are imported i
 
 from __future__ import annotations
 
-import argparse
 import csv
 import io
 import json
@@ -305,10 +304,11 @@ def _open_dataset(root: Path, split: str) -> tuple[dict, str, list[str]]:
 def _load_scene(root: Path, sid: str) -> _Scene:
     import numpy as np
 
+    from gi_bench.dataset.align import align_query_ids
+    from gi_bench.dataset.exr import read_exr
     from gi_bench.dataset.io import read_ground_truth, read_query_table
     from gi_bench.dataset.layout import GROUND_TRUTH_NAME, QUERIES_NAME, VIEWS_DIR_NAME, DatasetLayout, view_id
     from gi_bench.metrics.noise import relmse_floor
-    from gi_bench.render.exr import read_exr
     from gi_bench.scene import Camera
 
     layout = DatasetLayout(root)
@@ -318,8 +318,6 @@ def _load_scene(root: Path, sid: str) -> _Scene:
                          "(regenerate the scene with references)")
     table = read_query_table(layout.scene_file(sid, QUERIES_NAME))
     gt = read_ground_truth(gt_path)
-    order = np.argsort(gt["query_id"], kind="stable")
-    gt_ids = gt["query_id"][order]
     scene = _Scene(sid, queries=len(table.query_id))
     for k in sorted(int(v) for v in np.unique(table.view_id) if v >= 0):
         vid = view_id(k)
@@ -359,11 +357,11 @@ def _load_scene(root: Path, sid: str) -> _Scene:
                              f"view's rows of queries.parquet ({len(rows)}); regenerate the scene")
         rows = rows[np.lexsort((px, py))]  # row-major: the order of image[mask]
         qid = table.query_id[rows]
-        pos = np.minimum(np.searchsorted(gt_ids, qid), max(len(gt_ids) - 1, 0))
-        if len(gt_ids) == 0 or not np.array_equal(gt_ids[pos], qid):
-            raise UsageError(f"scene {sid} {vid}: some view queries have no ground-truth row; regenerate the scene")
-        irr = gt["irradiance"][order[pos]].astype(np.float64)
-        sig = gt["stderr"][order[pos]].astype(np.float64)
+        gt_rows = align_query_ids(gt["query_id"], qid,
+                                  f"scene {sid} {vid}: some view queries have no ground-truth row; regenerate the "
+                                  "scene")
+        irr = gt["irradiance"][gt_rows].astype(np.float64)
+        sig = gt["stderr"][gt_rows].astype(np.float64)
         albedo = table.values[rows, 6:9].astype(np.float64)
         emission = np.asarray(exr["emission"], np.float64)
         reference = np.asarray(exr["beauty"], np.float64).copy()
@@ -438,7 +436,7 @@ def _load_submission(folder: Path, data: Path, split: str, identity: dict, scene
 
 
 def _model_rows(name: str, sub: dict, preds: dict, scenes: list[_Scene]) -> list[dict]:
-    import numpy as np
+    from gi_bench.dataset.align import align_query_ids
 
     timed = sub["timings"]["scenes"]
     rows = []
@@ -449,12 +447,11 @@ def _model_rows(name: str, sub: dict, preds: dict, scenes: list[_Scene]) -> list
                              "re-run gi-bench evaluate")
         qid, irr = preds[scene.scene_id]
         for view in scene.views:
-            pos = np.minimum(np.searchsorted(qid, view.query_id), max(len(qid) - 1, 0))
-            found = (np.asarray(qid[pos] == view.query_id) if len(qid) else np.zeros(len(view.query_id), bool))
-            if not found.all():
-                raise UsageError(f"submission of {name!r} lacks predictions for {int((~found).sum())} pixels of "
-                                 f"{scene.scene_id} {view.view_id}; predict every query of the split "
-                                 "(gi-bench evaluate does)")
+            where = f"{scene.scene_id} {view.view_id}"
+            pos = align_query_ids(qid, view.query_id,
+                                  lambda n, where=where: f"submission of {name!r} lacks predictions for {n} pixels of "
+                                                         f"{where}; predict every query of the split (gi-bench "
+                                                         "evaluate does)")
             image = view.reference.copy()
             image[view.mask] = view.albedo * irr[pos] / math.pi + view.emission[view.mask]
             rel, psnr = _errors(image, view)
@@ -834,49 +831,10 @@ def _jsonable(obj):
     return _json_number(obj)
 
 
-# --- command line ---------------------------------------------------------------------------------
-
-
-def add_parser(sub) -> argparse.ArgumentParser:
-    """Add ``gi-bench tradeoff`` to an argparse subparsers object."""
-    p = sub.add_parser("tradeoff", help="run time against error: path tracing at 1, 2, 4, ... spp against models",
-                       description="Time against error on the views of a split: Mitsuba path tracing at spp 1, 2, "
-                                   "4, ... up to the reference's budget, and each submission's inference. Writes "
-                                   "tradeoff_views.csv, tradeoff.csv, tradeoff.json and tradeoff.png into --out.")
-    p.add_argument("submissions", nargs="*", type=Path, metavar="SUBMISSION_DIR",
-                   help="submission folders made by gi-bench evaluate (optional)")
-    p.add_argument("--data", required=True, type=Path, help="dataset folder (gi-bench generate)")
-    p.add_argument("--split", default="val", help="split whose views are used (default: val)")
-    p.add_argument("--out", required=True, type=Path, help="folder to write")
-    p.add_argument("--max-spp", type=int, default=None,
-                   help="largest spp (default: the reference's mean spp per pixel, rounded up to a power of 2)")
-    p.add_argument("--repeats", type=int, default=1, help="renders per setting; the median time is kept")
-    p.add_argument("--seed", type=int, default=0, help="seed of the path tracer's samplers")
-    p.add_argument("--pt-pixels", choices=PIXEL_SAMPLING, default="centre", dest="pixel_sampling",
-                   help="camera samples through the pixel centre (default, as the reference) or box-filtered "
-                        "over the pixel (mi.render)")
-    p.add_argument("--overwrite", action="store_true", help="replace an existing --out written by this command")
-    p.set_defaults(func=cmd_tradeoff)
-    return p
-
-
-def cmd_tradeoff(args: argparse.Namespace) -> int:
-    """`gi-bench tradeoff`: run, print the table and where the files are."""
-    config = TradeoffConfig(data=args.data, out=args.out, split=args.split, submissions=tuple(args.submissions),
-                            max_spp=args.max_spp, repeats=args.repeats, seed=args.seed, overwrite=args.overwrite,
-                            pixel_sampling=args.pixel_sampling)
-    report = run_tradeoff(config)
-    print(report.table)
-    print(f"wrote {report.out / TABLE_CSV}, {VIEWS_CSV}, {JSON_NAME}, {PNG_NAME}")
-    return 0
-
-
 __all__ = [
     "TradeoffConfig",
     "TradeoffReport",
-    "add_parser",
     "budget_spp",
-    "cmd_tradeoff",
     "equal_error_speedup",
     "equal_error_time",
     "equal_time_error",

@@ -1,4 +1,4 @@
-"""Where everything of a dataset lives on disk (the "Dataset layout" of DESIGN.md).
+"""Where everything of a dataset lives on disk (the dataset layout of docs/data-format.md).
 
 ```
 DIR/manifest.json                   content description + sha256 of every content file

@@ -282,7 +282,7 @@ class SceneMeta:
     # reference statistics (queries dropped by the probe check per reason, samples, noise,
     # settings, renderer); None when made with --no-references. "withheld": True after publish.
     references: dict | None = None
-    # one record per view (`gi_bench.dataset.scene_views.view_meta`: view_id, view_index,
+    # one record per view (`gi_bench.pipeline.views.view_meta`: view_id, view_index,
     # resolution, queries kept, query-id range, pixels by class, path-traced spp, file
     # names); None when made with --no-references
     views: list[dict] | None = None

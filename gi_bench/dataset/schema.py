@@ -1,4 +1,4 @@
-"""Column names of the public Parquet files (the data contract in DESIGN.md).
+"""Column names of the public Parquet files (the data contract of docs/data-format.md).
 
 Bump `FORMAT_VERSION` on any change to these columns or to the on-disk layout.
 

@@ -38,6 +38,7 @@ import numpy as np
 import pyarrow.parquet as pq
 import torch
 
+from gi_bench.dataset.align import align_query_ids
 from gi_bench.dataset.io import read_ground_truth, read_queries, read_scene_points
 from gi_bench.dataset.layout import GROUND_TRUTH_NAME, QUERIES_NAME, SCENE_POINTS_NAME, DatasetLayout
 from gi_bench.dataset.manifest import SPLIT_NAMES, Manifest
@@ -129,16 +130,9 @@ def load_scene(root: str | Path, sid: str, ground_truth: bool = True, include_vi
     irradiance = stderr = None
     if ground_truth:
         gt = read_ground_truth(layout.scene_file(sid, GROUND_TRUTH_NAME))
-        order = np.argsort(gt["query_id"], kind="stable")
-        sorted_ids = gt["query_id"][order]
-        pos = np.searchsorted(sorted_ids, query_id)
-        pos_clipped = np.minimum(pos, max(len(sorted_ids) - 1, 0))
-        found = (pos < len(sorted_ids)) & (sorted_ids[pos_clipped] == query_id) if len(sorted_ids) else \
-            np.zeros(len(query_id), bool)
-        if not found.all():
-            raise UsageError(f"scene {sid}: {int((~found).sum())} queries have no ground truth row; regenerate "
-                             "the scene's references")
-        rows = order[pos_clipped]
+        rows = align_query_ids(gt["query_id"], query_id,
+                               lambda n: f"scene {sid}: {n} queries have no ground truth row; regenerate the "
+                                         "scene's references")
         irradiance, stderr = gt["irradiance"][rows], gt["stderr"][rows]
     if len(scene_points) == 0 or len(queries) == 0:
         raise UsageError(f"scene {sid} has no scene points or no surface queries; regenerate it")

@@ -9,7 +9,7 @@ A piece is a list of `Part`s (a named group of closed primitives with one materi
 e.g. "top", "leg_0", "books_2") plus the `Solid` of every primitive and, for lamps, unit
 lights (colour (1, 1, 1), intensity 1; the lighting stage sets flux and colour).
 
-Geometry rules (scene.py docstring, MITSUBA-NOTES.md "Pitfalls seen"):
+Geometry rules (the scene.py docstring; they keep point samples and probe rays off hidden faces and slots):
 
 - Every primitive is closed and its solid is in `Piece.solids`, so faces buried in another
   part (a leg's top inside the table top) are found by the solids test. Faces that are

@@ -1,6 +1,6 @@
 """Lights of a scene in physical units: ceiling panels, lamp bulbs, emissive strips.
 
-Units (DESIGN.md): radiance in W·sr⁻¹·m⁻² ("nits" in RGB). Each light is given a radiant
+Units (docs/ARCHITECTURE.md, "The data contract"): radiance in W·sr⁻¹·m⁻² ("nits" in RGB). Each light is given a radiant
 flux Φ in watts (of visible light, not electrical power) and a colour from its correlated
 colour temperature (CCT, 2700–6500 K, through colour-science: Planckian locus by Kang 2002 →
 CIE XYZ → linear Rec.709, scaled to luminance Y = 1 so colour never changes brightness). A

@@ -1,4 +1,4 @@
-"""Pure metric functions for gi-bench (issue 5): query-point errors, view errors, noise floors, aggregation.
+"""Pure metric functions for gi-bench: query-point errors, view errors, noise floors, aggregation.
 
 - `gi_bench.metrics.query`: relMSE, SMAPE, log-L1, log-RMSE, PSNR of log1p on [M, 3] irradiance;
   registry ``QUERY_METRICS``.

@@ -3,7 +3,7 @@
 `mitsuba` and `drjit` are imported only through `load_mitsuba()`, which picks
 ``cuda_ad_rgb`` when a CUDA device is usable and ``llvm_ad_rgb`` otherwise. Dr.Jit's LLVM
 backend loads ``libLLVM.so`` at run time and needs LLVM ≥ 16 (Debian 12's LLVM 15 aborts
-with "Cannot select ... fminimum", see shared/MITSUBA-NOTES.md). The library is found in
+with "Cannot select ... fminimum"; docs/references.md). The library is found in
 this order, before ``drjit`` is first imported:
 
 1. an explicit ``DRJIT_LIBLLVM_PATH`` (the user's choice always wins);

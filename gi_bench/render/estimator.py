@@ -1,109 +1,13 @@
 """Query-point irradiance estimator: E(p, n) with its standard error, by Mitsuba's path tracer.
 
-`estimate_irradiance(mi_scene, points, normals)` returns an `IrradianceEstimate` with, per
-query point, the irradiance ``E`` [W/m², RGB] arriving at the point over the hemisphere of its
-normal, the standard error of that mean, the samples spent, and whether the point passed the
-probe check (with a reason code when it did not).
-
-Estimator ("probe ray", shared/MITSUBA-NOTES.md)
--------------------------------------------------
-A ray starts ``PROBE_OFFSET`` = 1 mm above the point along its normal, points back along
-−normal with ``maxt`` = 2 mm, and goes to the ``path`` integrator's ``sample()``
-(``max_depth = -1``: unlimited, Russian roulette from the default ``rr_depth`` 5, so no
-truncation bias). Its first hit is the query point itself, so the sample is
-``Lo = Le + ρ/π · E`` with Mitsuba's own next-event estimation, BSDF sampling and MIS at the
-point, and the irradiance sample is ``E = π (Lo − Le) / ρ`` per channel, with ``Le`` the
-emitted radiance at the hit (``si.emitter(scene).eval(si)``, 0 where none) and ``ρ`` the
-diffuse reflectance (``bsdf.eval_diffuse_reflectance(si)``). Both are evaluated once per
-point during the probe check; they are deterministic.
-
-This holds only where the BSDF at the point is Lambertian (reflection lobe exactly
-``DiffuseReflection``): a glossy, specular, transmissive or null lobe would add light that is
-not ``ρ/π·E``. ``E`` is measured about the shading normal, which the probe check requires to
-agree with the query normal (flat-shaded meshes give exactly the geometric one).
-
-Gather estimator (non-Lambertian points, ``glossy="estimate"``, the default)
-----------------------------------------------------------------------------
-Irradiance does not depend on the BSDF at the point, so points whose surface is not
-Lambertian are estimated without it (`_Tracer.sample_glossy`): the probe ray finds the
-surface interaction at the point, then per sample one emitter sample (next-event
-estimation, visibility-tested) and one cosine-weighted direction about the shading normal
-whose incident radiance ``L`` is the path integrator's estimate from there. The emission
-``Le1`` of the cosine ray's first hit is split off and MIS-weighted against NEE with the
-power heuristic; the reflected rest is not weighted (NEE cannot sample it):
-``E ≈ w_nee · Le/p_nee · cos θ + π · (L − Le1 + w_cos · Le1)``. Delta lights are NEE-only.
-The point's own emission never counts. Tests check it against the rectangle form factor on
-glossy floors (rough conductor, rough and smooth plastic), a constant environment, point and
-directional lights, and against the probe estimator on Lambertian points
-(tests/render/test_estimator_glossy.py). ``glossy="reject"`` restores the old rule (reject
-with reason ``glossy``); ``"all"`` routes every point to the gather estimator (validation).
-A scene without glossy surfaces never builds the gather kernels.
-
-Lanes are point-major (lane = point · spp + sample); the ``independent`` sampler is seeded
-per launch with a seed derived from (``seed``, launch number) by `numpy.random.SeedSequence`,
-so launches are independent and a run is a pure function of its inputs (scene, points,
-normals and every keyword, ``batch_lanes`` included). Sample counts and seeds enter the
-kernels through ``dr.opaque``, input buffers are 64-byte aligned and vectors are read back
-one component at a time (sizes and alignments would otherwise be baked into the kernels): one
-set of kernels serves every round and every call on a scene.
-
-Probe check (once per point, before sampling)
----------------------------------------------
-Codes in `REJECT_REASONS`, checked in this order:
-
-1. ``occluded`` (1): the probe hits something before ``PROBE_OFFSET − PROBE_TOLERANCE``
-   (0.5 mm: a surface lies just above the point), or the probe origin is inside a solid: a
-   second ray from the probe origin along +normal first hits a surface from behind (a point
-   under a box resting on, or sunk into, the floor; a point inside a wall).
-2. ``missed`` (4): no hit within ``PROBE_OFFSET ± PROBE_TOLERANCE`` (no surface at the point,
-   e.g. a point in empty space).
-3. ``back_facing`` (2): the surface is there but its geometric or shading normal has a dot
-   product ≤ ``NORMAL_DOT_MIN`` (0.9) with the query normal (flipped normal, wrong face).
-   A point whose flipped normal points into a closed solid is reported as ``occluded``
-   (its probe origin is inside the solid).
-4. ``black`` (3): some channel of ρ is below ``BLACK_ALBEDO`` (1e-3): that channel's ``E``
-   cannot be recovered from ``Lo`` (a stricter rule than "max ρ < 1e-3", which would leave
-   a NaN or noise-dominated channel; gi-bench's generators keep every channel ≥ 0.02).
-
-Rejected points get NaN irradiance and stderr, spp 0, ``valid`` False; the caller drops and
-counts them (`IrradianceEstimate.reject_counts`).
-
-Adaptive sampling
------------------
-Every valid point gets ``min_spp`` samples; then, round by round, each point still above
-target gets more samples (capped at ``max_spp``) until its relative standard error is
-≤ ``target_rel_error`` or it reaches ``max_spp``. A converged point leaves the lane set and
-costs nothing more. The ``predict`` schedule (default) sets each point's next total from its
-current error, ``n · (rel/target)² · SAFETY`` (at least one step, at most ``MAX_GROWTH`` × n),
-rounded up onto a grid of `STEPS_PER_OCTAVE` totals per doubling (`spp_grid`), so a point
-overshoots its need by ≤ ~19 % plus the margin instead of up to 2× with ``doubling`` (kept for
-comparison: every round doubles). Points are launched in groups of equal added samples (the
-count is an opaque scalar: the same kernels serve every group). The relative error is that of
-luminance ``Y = 0.2126 R + 0.7152 G + 0.0722 B``: the standard error of the per-sample ``Y``
-over its mean (``Y`` is summed per sample, so channel correlations count); ``stop_on=
-"channels"`` stops on the largest per-channel relative error instead (each channel's error
-relative to at least `CHANNEL_FLOOR` × the luminance, so a near-black channel cannot demand
-unbounded samples), which removes the channel-dependent part of the stopping bias below. A
-point whose samples are all exactly 0 after ``min_spp`` is done (E = 0, stderr 0).
-Each launch reduces its samples per point in float64 (a second, small kernel in which each
-point's lane sums its consecutive samples in order: deterministic), and rounds are combined by
-running sums (Σx, Σx², ΣY², n) in float64 on the numpy side; the standard error of channel c
-is ``sqrt(s²_c / n)`` with ``s²_c`` the unbiased sample variance.
-
-Stopping on an estimated error is a data-dependent rule: per-sample values are right-skewed,
-so a run that has not yet met its rare large samples shows both a low mean and a low error and
-stops early. Measured on a closed test room (200 points, 8 seeds, against 65536 spp): at the
-defaults (2 %, 32..4096 spp) the relative bias is −0.14 % ± 0.05 % (≈ 0.07 × target) and the
-z-scores have mean −0.1, std 1.03, 95 % within 2σ; fixed spp shows no bias. Lower targets
-shrink it proportionally.
-
-Far from the origin: ``mi_scene`` may be the `MitsubaScene` of ``to_mitsuba(scene,
-centre=True)``; the points (world coordinates) are then moved into its scene-centred frame in
-float64 before they become float32, so a scene 1e4 m away is traced like one at the origin
-(the ray offsets of Mitsuba grow with |p|: see gi_bench/render/mitsuba_scene.py).
-
-One launch traces at most ``batch_lanes`` lanes (points are split, and a point's samples too
-when one round needs more than ``batch_lanes``), which bounds memory.
+`estimate_irradiance(mi_scene, points, normals)` returns an `IrradianceEstimate`: per query point the
+irradiance ``E`` [W/m², RGB] over the hemisphere of its normal, the standard error of that mean, the
+samples spent, and whether the point passed the probe check (else a code of `REJECT_REASONS`). A probe
+ray 1 mm above a Lambertian point returns ``Lo = Le + ρ/π · E`` from Mitsuba's own path integrator, so
+``E = π (Lo − Le) / ρ``; non-Lambertian points go to a BSDF-independent gather estimator. Sampling is
+adaptive (until a target relative standard error of luminance, or ``max_spp``), seeded and deterministic,
+with one set of kernels per scene. The derivation, the probe check, the schedule, the stopping bias and
+the tests behind it are in docs/references.md.
 """
 
 from __future__ import annotations
@@ -119,7 +23,7 @@ from gi_bench.render.backend import load_mitsuba
 REJECT_REASONS: tuple[str, ...] = ("ok", "occluded", "back_facing", "black", "missed", "glossy")
 REJECT_OK, REJECT_OCCLUDED, REJECT_BACK_FACING, REJECT_BLACK, REJECT_MISSED, REJECT_GLOSSY = range(6)
 
-PROBE_OFFSET = 1e-3  # m: probe origin above the point (1e-6..4e-3 worked, MITSUBA-NOTES)
+PROBE_OFFSET = 1e-3  # m: probe origin above the point (1e-6..4e-3 worked; docs/references.md)
 PROBE_TOLERANCE = 0.5e-3  # m: accepted |t - PROBE_OFFSET| of the probe's hit
 NORMAL_DOT_MIN = 0.9
 BLACK_ALBEDO = 1e-3
@@ -205,7 +109,7 @@ class _Tracer:
         self.sampler = mi.load_dict({"type": "independent"})
 
     def _vec(self, cls, a: np.ndarray):
-        # one array per component: building from a (3, N) buffer recompiles (MITSUBA-NOTES).
+        # one array per component: building from a (3, N) buffer recompiles (docs/references.md).
         # At least 2 rows: Dr.Jit turns a size-1 array into a broadcast literal, and a kernel
         # reading one would differ from the one reading a buffer (a launch of one point).
         if len(a) == 1:

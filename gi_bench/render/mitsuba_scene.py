@@ -6,7 +6,7 @@ conversion statistics. Nothing touches the disk: meshes are ``mi.Mesh`` objects 
 buffers are filled from numpy.
 
 Grouping (the number of BSDF and emitter instances drives Dr.Jit kernel size and recompiles,
-see shared/MITSUBA-NOTES.md):
+see docs/references.md):
 
 - **diffuse**: every non-emissive mesh whose material is not glossy is merged into ONE mesh
   with a per-face attribute ``face_color`` (``Mesh.face_albedo`` or the material's albedo)

@@ -32,28 +32,21 @@ every solid and wall, looking slightly down at the far part of the room or a pla
   sync). A fresh sensor is built per call, so `mi.render`'s side effect on the sensor's sample
   count never leaks into later calls.
 
-`write_view(folder, result)` writes ``views/<view_id>.json``, ``.exr`` (beauty + AOVs +
-irradiance + stderr), ``_pt.exr``, ``.png`` and ``_pt.png`` (the path-traced image at the
-beauty's exposure) under ``folder``; the raster queries and ground truth stay arrays in the
-`ViewResult` for the caller to store.
+The raster queries, ground truth and images stay arrays in the `ViewResult`; writing them into a
+scene folder is the pipeline's job (`gi_bench.pipeline.views.write_view`).
 """
 
 from __future__ import annotations
 
-import dataclasses
-import json
 import math
 import re
 import time
 from dataclasses import dataclass, field
-from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from gi_bench.scene import Ball, Box, Camera, Cylinder, Room, Scene
-
-VIEW_FORMAT_VERSION = 1
 
 PIXEL_CLASSES: tuple[str, ...] = ("miss", "query", "light", "back_face", "rejected", "non_lambertian")
 PIXEL_MISS, PIXEL_QUERY, PIXEL_LIGHT, PIXEL_BACK_FACE, PIXEL_REJECTED, PIXEL_NON_LAMBERTIAN = range(6)
@@ -474,7 +467,7 @@ class ViewResult:
     pixel_class: [H, W] uint8 codes of `PIXEL_CLASSES`.
     layers: [H, W, C] float32 images (module docstring), ``depth`` and ``spp`` are [H, W].
     pt_image: [H, W, 3] float32 ``mi.render`` image (None when pt_spp was 0).
-    counts, stats: what `write_view` records (pixel counts per class, rejects per reason,
+    counts, stats: what the view's JSON records (pixel counts per class, rejects per reason,
     spp statistics, settings, timings in seconds, backend).
     """
 
@@ -687,71 +680,3 @@ def interior_mask(result: ViewResult, plane_tolerance: float = 0.01, normal_dot:
             inner = inner & same
     ok[1:-1, 1:-1] = inner
     return ok
-
-
-# --- files --------------------------------------------------------------------------------------
-
-
-def view_file_names(view_id: str) -> dict[str, str]:
-    """Names (relative to the scene folder) of the files `write_view` writes for a view."""
-    from gi_bench.dataset.layout import view_file_names as names
-
-    return names(view_id)
-
-
-EXR_LAYERS: tuple[str, ...] = ("beauty", "albedo", "normal", "position", "depth", "emission", "irradiance",
-                               "stderr", "spp", "pixel_class")
-
-
-RENDERER_KEYS: tuple[str, ...] = ("variant", "mitsuba_version", "drjit_version", "device")
-
-
-def write_view(folder: str | Path, result: ViewResult, view_index: int | None = None) -> dict[str, Path]:
-    """Write a view's files under ``folder/views/`` (names: `view_file_names`); returns the paths.
-
-    view_index: the integer the view's raster rows carry in the ``view_id`` column of
-    queries.parquet (recorded beside the file-name id). The JSON holds content only (camera,
-    resolution, counts, estimator settings and noise statistics, path-traced spp and seed,
-    the renderer's variant and versions) and no wall times, thread counts or host paths, so
-    reruns on any executor write the same bytes; `ViewResult.stats["seconds"]` and
-    `ViewResult.pt_seconds` are for the caller's run log. The JSON is written last, so a
-    view whose JSON exists has all its files.
-    """
-    from gi_bench.files import atomic_write_text
-    from gi_bench.render.exr import channel_names, write_exr, write_png_preview
-
-    folder = Path(folder)
-    names = view_file_names(result.view_id)
-    (folder / "views").mkdir(parents=True, exist_ok=True)
-    paths = {k: folder / v for k, v in names.items()}
-    layers = {k: result.layers[k] for k in EXR_LAYERS if k in result.layers}
-    write_exr(paths["exr"], layers)
-    exposure = write_png_preview(paths["png"], result.layers["beauty"])
-    files = {"exr": names["exr"], "png": names["png"]}
-    if result.pt_image is not None:
-        write_exr(paths["pt_exr"], {"beauty": result.pt_image})
-        write_png_preview(paths["pt_png"], result.pt_image, exposure=exposure)
-        files.update(pt_exr=names["pt_exr"], pt_png=names["pt_png"])
-    else:
-        del paths["pt_exr"], paths["pt_png"]
-    record = {
-        "format_version": VIEW_FORMAT_VERSION,
-        "view_id": result.view_id,
-        "view_index": None if view_index is None else int(view_index),
-        "camera": {k: (list(v) if isinstance(v, tuple) else v) for k, v in dataclasses.asdict(result.camera).items()},
-        "resolution": {"width": result.width, "height": result.height},
-        "pixel_convention": ("pinhole, vertical fov; px = column from the left, py = row from the top; one ray "
-                             "through the pixel centre ((px + 0.5) / width, (py + 0.5) / height)"),
-        "pixel_classes": list(PIXEL_CLASSES),
-        "counts": result.counts,
-        "ground_truth": {k: v for k, v in result.stats.items() if k not in ("seconds", "backend")},
-        "path_traced": None if result.pt_image is None else {
-            "integrator": "path", "max_depth": PT_MAX_DEPTH, "sampler": "independent", "pixel_filter": "box",
-            "spp": result.pt_spp, "seed": result.pt_seed},
-        "renderer": {k: result.stats.get("backend", {}).get(k) for k in RENDERER_KEYS},
-        "files": files,
-        "exr_layers": {k: list(channel_names(k, 1 if v.ndim == 2 else v.shape[2])) for k, v in layers.items()},
-        "png_exposure": exposure,
-    }
-    atomic_write_text(paths["json"], json.dumps(record, indent=2, sort_keys=False) + "\n")
-    return paths

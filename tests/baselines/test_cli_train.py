@@ -4,7 +4,7 @@ and every bad input as one line on stderr, exit code 2, nothing written."""
 from __future__ import annotations
 
 import pytest
-from dataset.test_torch_data import tiny_dataset, write_synthetic_dataset
+from helpers.datasets import tiny_dataset, write_synthetic_dataset
 
 from gi_bench.baselines.checkpoint import read_checkpoint, save_checkpoint
 from gi_bench.baselines.constant import ConstantIrradiance

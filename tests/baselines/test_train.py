@@ -1,6 +1,6 @@
 """`gi_bench.baselines.train`: schedule, loss going down, exact resume, DDP, the checkpoint's training record.
 
-Most tests run on the synthetic dataset of tests/dataset/test_torch_data.py (real layout, milliseconds to
+Most tests run on the synthetic dataset of tests/helpers/datasets.py (real layout, milliseconds to
 write); the training record is checked on a real `gi-bench generate --preset tiny` dataset."""
 
 from __future__ import annotations
@@ -16,24 +16,13 @@ from pathlib import Path
 import numpy as np
 import pytest
 import torch
-from dataset.test_torch_data import tiny_dataset, write_synthetic_dataset
+from helpers.datasets import tiny_dataset, write_synthetic_dataset
+from helpers.train import LTE_SMALL, assert_same_weights, train_config, weights
 
 from gi_bench.baselines.checkpoint import load_checkpoint, read_checkpoint
 from gi_bench.baselines.train import LOG_COLUMNS, TrainConfig, learning_rate, train
 from gi_bench.dataset.io import write_scene_points
 from gi_bench.errors import UsageError
-
-# LTE "tiny", shrunk further so that a step takes well under a second on 2 CPU cores
-LTE_SMALL = dict(grouping_k=[8, 8], grouping_channels=[16, 16], enc_channels=[16, 16, 16], enc_heads=[1, 1, 1],
-                 dec_channels=[16, 16], dec_heads=[1, 1], patch_size=32, decoder_k=8, decoder_channels=16)
-
-
-def _config(data, out, **kw) -> TrainConfig:
-    base = dict(data=str(data), model="constant", out=str(out), steps=6, lr=0.05, scenes_per_step=2,
-                queries_per_scene=16, val_every=3, val_queries_per_scene=32, checkpoint_every=2, log_every=1,
-                seed=3, progress=False, command="test")
-    base.update(kw)
-    return TrainConfig(**base)
 
 
 @pytest.fixture
@@ -53,7 +42,7 @@ def test_learning_rate_warms_up_then_decays_to_min_lr():
 
 def test_constant_training_lowers_the_loss_and_writes_log_and_checkpoint(data, tmp_path):
     out = tmp_path / "run" / "model.pt"
-    result = train(_config(data, out, steps=40, lr=0.2, val_every=20))
+    result = train(train_config(data, out, steps=40, lr=0.2, val_every=20))
     rows = list(csv.DictReader(result.log_csv.open()))
     assert tuple(rows[0]) == LOG_COLUMNS and [int(r["step"]) for r in rows] == list(range(1, 41))
     first, last = float(rows[0]["train_loss"]), float(rows[-1]["train_loss"])
@@ -69,29 +58,18 @@ def test_constant_training_lowers_the_loss_and_writes_log_and_checkpoint(data, t
     assert sorted(p.name for p in out.parent.iterdir()) == ["log.csv", "model.pt"]  # no temporaries
 
 
-def _state(path):
-    return read_checkpoint(path)["state_dict"]
-
-
-def _assert_same_weights(a, b):
-    sa, sb = _state(a), _state(b)
-    assert sa.keys() == sb.keys()
-    for k in sa:
-        assert torch.equal(sa[k], sb[k]), k
-
-
 @pytest.mark.parametrize("model", ["constant", pytest.param("lte", marks=pytest.mark.slow)])
 def test_resume_is_exact(data, tmp_path, model):
     extra = dict(model="lte", preset="tiny", model_overrides=LTE_SMALL, lr=1e-3) if model == "lte" else {}
     straight = tmp_path / "straight" / "model.pt"
-    train(_config(data, straight, **extra))
+    train(train_config(data, straight, **extra))
     parted = tmp_path / "parted" / "model.pt"
-    first = train(_config(data, parted, stop_after=3, **extra))
+    first = train(train_config(data, parted, stop_after=3, **extra))
     assert first.steps_done == 3 and not first.complete
     assert read_checkpoint(parted)["resume"]["step"] == 3
-    second = train(_config(data, parted, resume=True, **extra))
+    second = train(train_config(data, parted, resume=True, **extra))
     assert second.steps_done == 6 and second.complete
-    _assert_same_weights(straight, parted)
+    assert_same_weights(straight, parted)
     a, b = read_checkpoint(straight)["resume"], read_checkpoint(parted)["resume"]
     for sa, sb in zip(a["optimizer"]["state"].values(), b["optimizer"]["state"].values(), strict=True):
         assert torch.equal(sa["exp_avg"], sb["exp_avg"]) and torch.equal(sa["exp_avg_sq"], sb["exp_avg_sq"])
@@ -99,20 +77,20 @@ def test_resume_is_exact(data, tmp_path, model):
     assert [r["train_loss"] for r in logs[0]] == [r["train_loss"] for r in logs[1]]
     # a different seed gives different weights: the comparison above can fail
     other = tmp_path / "other" / "model.pt"
-    train(_config(data, other, seed=4, **extra))
-    assert any(not torch.equal(x, y) for x, y in zip(_state(straight).values(), _state(other).values(), strict=True))
+    train(train_config(data, other, seed=4, **extra))
+    assert any(not torch.equal(x, y) for x, y in zip(weights(straight).values(), weights(other).values(), strict=True))
 
 
 def test_resume_refuses_changed_settings_and_foreign_checkpoints(data, tmp_path):
     out = tmp_path / "model.pt"
-    train(_config(data, out, stop_after=2))
+    train(train_config(data, out, stop_after=2))
     with pytest.raises(UsageError, match="trained with lr="):
-        train(_config(data, out, resume=True, lr=0.01))
+        train(train_config(data, out, resume=True, lr=0.01))
     with pytest.raises(UsageError, match="checkpoint of model 'constant'"):
-        train(_config(data, out, resume=True, model="lte", preset="tiny"))
+        train(train_config(data, out, resume=True, model="lte", preset="tiny"))
     other = write_synthetic_dataset(tmp_path / "other", n_train=4, seed=9)
     with pytest.raises(UsageError, match="another dataset"):
-        train(_config(other, out, resume=True))
+        train(train_config(other, out, resume=True))
 
 
 def test_model_refusing_the_data_is_a_usage_error(tmp_path):
@@ -120,13 +98,13 @@ def test_model_refusing_the_data_is_a_usage_error(tmp_path):
     values = np.full((64, 12), np.nan, np.float32)  # every scene point non-finite
     write_scene_points(bad / "scenes" / "train_0000000" / "scene_points.parquet", values)
     with pytest.raises(UsageError, match="scene train_0000000 does not fit the model"):
-        train(_config(bad, tmp_path / "m.pt", model="lte", preset="tiny", model_overrides=LTE_SMALL, steps=1,
-                      val_every=0, scenes_per_step=1))
+        train(train_config(bad, tmp_path / "m.pt", model="lte", preset="tiny", model_overrides=LTE_SMALL, steps=1,
+                           val_every=0, scenes_per_step=1))
     assert not (tmp_path / "m.pt").exists()
 
 
 def test_progress_bar_goes_to_stderr(data, tmp_path, capsys):
-    train(_config(data, tmp_path / "m.pt", progress=True))
+    train(train_config(data, tmp_path / "m.pt", progress=True))
     err = capsys.readouterr().err
     assert "6/6" in err and "best constant irradiance" in err
 
@@ -139,7 +117,7 @@ def test_ddp_two_processes(data, tmp_path, model):
     summation order; LTE (random serialization-order shuffles, seeded per rank) must just train to the end."""
     extra = dict(model="lte", preset="tiny", model_overrides=LTE_SMALL, lr=1e-3) if model == "lte" else {}
     single = tmp_path / "single" / "model.pt"
-    train(_config(data, single, steps=3, **extra))
+    train(train_config(data, single, steps=3, **extra))
     out = tmp_path / "ddp" / "model.pt"
     args = ["--preset", "tiny", *[a for k, v in LTE_SMALL.items() for a in ("--config", f"{k}={v}".replace(" ", ""))]
             ] if model == "lte" else []
@@ -154,7 +132,7 @@ def test_ddp_two_processes(data, tmp_path, model):
     assert r.stdout.count(f"trained {model} for 3 steps") == 1  # rank 0 only reports
     _, info = load_checkpoint(out)
     assert info.training["world_size"] == 2 and info.training["steps"] == 3
-    a, b = _state(single), _state(out)
+    a, b = weights(single), weights(out)
     assert a.keys() == b.keys()
     for k in a:
         assert bool(torch.isfinite(b[k]).all()), k
@@ -167,7 +145,7 @@ def test_ddp_two_processes(data, tmp_path, model):
 def test_training_record_on_a_real_tiny_dataset(tmp_path_factory, tmp_path):
     root = tiny_dataset(tmp_path_factory)
     out = tmp_path / "model.pt"
-    result = train(_config(root, out, steps=4, val_every=2, command="gi-bench train --data X", device="cpu"))
+    result = train(train_config(root, out, steps=4, val_every=2, command="gi-bench train --data X", device="cpu"))
     record = read_checkpoint(out)["training"]
     assert record["command"] == "gi-bench train --data X"
     ds = record["dataset"]

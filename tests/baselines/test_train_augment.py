@@ -2,7 +2,7 @@
 function of (seed, step, slot)), that it reaches the model on the training path only, that ``none`` changes
 nothing, exact resume with it, and the CLI flag.
 
-Runs on the synthetic dataset of tests/dataset/test_torch_data.py and the toy configs of test_train.py."""
+Runs on the synthetic dataset and the toy configs of tests/helpers (datasets.py, train.py)."""
 
 from __future__ import annotations
 
@@ -11,7 +11,8 @@ import math
 import numpy as np
 import pytest
 import torch
-from dataset.test_torch_data import write_synthetic_dataset
+from helpers.datasets import write_synthetic_dataset
+from helpers.train import LTE_SMALL, assert_same_weights, train_config, weights
 
 import gi_bench.baselines.train as train_module
 from gi_bench.baselines.checkpoint import read_checkpoint
@@ -19,8 +20,6 @@ from gi_bench.baselines.train import AUGMENTATIONS, augment_rigid, rigid_motion,
 from gi_bench.cli import main
 from gi_bench.dataset.torch_data import SceneBatch, TrainBatches, eval_scenes, open_split
 from gi_bench.errors import UsageError
-
-from .test_train import LTE_SMALL, _assert_same_weights, _config, _state
 
 # RenderFormer shrunk to a few thousand parameters: it sees positions (unlike the constant model), so an
 # augmentation that reaches it changes the weights, and a step takes milliseconds.
@@ -149,7 +148,7 @@ def test_what_reaches_the_model(data, tmp_path, monkeypatch, augment):
     """none: exactly TrainBatches' batches; rigid: those, moved by rigid_motion(seed, step, slot). Validation
     (and the best-constant baseline) always sees the stored points."""
     seen = _spy(monkeypatch)
-    config = _config(data, tmp_path / "m.pt", augment=augment)
+    config = train_config(data, tmp_path / "m.pt", augment=augment)
     train(config)
     reference = TrainBatches(data, "train", config.scenes_per_step, config.queries_per_scene, config.seed)
     expected = []
@@ -169,38 +168,38 @@ def test_what_reaches_the_model(data, tmp_path, monkeypatch, augment):
 def test_resume_with_rigid_augment_is_exact_and_augment_changes_the_weights(data, tmp_path, model):
     extra = MODELS[model]
     straight = tmp_path / "straight" / "model.pt"
-    train(_config(data, straight, augment="rigid", **extra))
+    train(train_config(data, straight, augment="rigid", **extra))
     parted = tmp_path / "parted" / "model.pt"
-    assert train(_config(data, parted, augment="rigid", stop_after=3, **extra)).steps_done == 3
-    assert train(_config(data, parted, augment="rigid", resume=True, **extra)).complete
-    _assert_same_weights(straight, parted)
+    assert train(train_config(data, parted, augment="rigid", stop_after=3, **extra)).steps_done == 3
+    assert train(train_config(data, parted, augment="rigid", resume=True, **extra)).complete
+    assert_same_weights(straight, parted)
     record = read_checkpoint(parted)["training"]
     assert record["augment"] == "rigid" and record["train_config"]["augment"] == "rigid"
     assert read_checkpoint(parted)["resume"]["weights_key"]["augment"] == "rigid"
     # the comparison above can fail: without augmentation the same run ends with other weights
     plain = tmp_path / "plain" / "model.pt"
-    train(_config(data, plain, **extra))
+    train(train_config(data, plain, **extra))
     assert read_checkpoint(plain)["training"]["augment"] == "none"
-    assert any(not torch.equal(x, y) for x, y in zip(_state(straight).values(), _state(plain).values(), strict=True))
+    assert any(not torch.equal(x, y) for x, y in zip(weights(straight).values(), weights(plain).values(), strict=True))
 
 
 def test_resume_checks_augment_and_reads_old_checkpoints_as_none(data, tmp_path):
     out = tmp_path / "model.pt"
-    train(_config(data, out, stop_after=2))
+    train(train_config(data, out, stop_after=2))
     with pytest.raises(UsageError, match=r"trained with augment='none' \(now 'rigid'\)"):
-        train(_config(data, out, resume=True, augment="rigid"))
+        train(train_config(data, out, resume=True, augment="rigid"))
     # a checkpoint written before the field existed has no "augment" in its weights key: it trained without
     payload = torch.load(out, map_location="cpu", weights_only=True)
     del payload["resume"]["weights_key"]["augment"]
     torch.save(payload, out)
     with pytest.raises(UsageError, match="trained with augment='none'"):
-        train(_config(data, out, resume=True, augment="rigid"))
-    assert train(_config(data, out, resume=True)).complete
+        train(train_config(data, out, resume=True, augment="rigid"))
+    assert train(train_config(data, out, resume=True)).complete
 
 
 def test_bad_augment_is_a_usage_error(data, tmp_path):
     with pytest.raises(UsageError, match="augment must be one of none, rigid, got 'flip'"):
-        train(_config(data, tmp_path / "m.pt", augment="flip"))
+        train(train_config(data, tmp_path / "m.pt", augment="flip"))
     assert not (tmp_path / "m.pt").exists()
 
 

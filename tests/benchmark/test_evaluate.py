@@ -5,27 +5,20 @@ from __future__ import annotations
 
 import json
 import math
-import subprocess
-import sys
 from pathlib import Path
 
 import numpy as np
 import pyarrow.parquet as pq
 import pytest
 import torch
+from helpers.cli import gi
 
 from gi_bench.benchmark.evaluate import EvaluateConfig, run_evaluate
 from gi_bench.benchmark.submission import validate_results_document, validate_submission
 from gi_bench.errors import UsageError
 
 ROOT = Path(__file__).resolve().parents[2]
-SCRIPT = Path(sys.executable).with_name("gi-bench")
-GI = [str(SCRIPT)] if SCRIPT.exists() else [sys.executable, "-m", "gi_bench.cli"]
 LTE = ROOT / "checkpoints" / "lte-tiny" / "model.pt"
-
-
-def gi(*args, timeout=600):
-    return subprocess.run([*GI, *map(str, args)], capture_output=True, text=True, timeout=timeout)
 
 
 def evaluate(model, data, out, **kw):

@@ -8,7 +8,6 @@ fails with a clear message, unless GI_BENCH_SKIP_BROWSER=1 (then it is skipped).
 
 from __future__ import annotations
 
-import argparse
 import base64
 import copy
 import json
@@ -26,6 +25,8 @@ import pytest
 
 from gi_bench.benchmark import leaderboard as lb
 from gi_bench.benchmark.submission import validate_results_document
+from gi_bench.cli import build_parser
+from gi_bench.cli import leaderboard as cli_leaderboard
 from gi_bench.errors import GiBenchError, UsageError
 
 REPO = Path(__file__).resolve().parents[2]
@@ -310,32 +311,18 @@ def test_formatting():
     assert lb.fmt_bytes(300 << 20) == "300 MiB" and lb.fmt_count(1_200_000) == "1.2 M"
 
 
-def test_add_parser_and_command(tmp_path, three_results, capsys):
-    parser = argparse.ArgumentParser(prog="gi-bench")
-    lb.add_parser(parser.add_subparsers(dest="command"))
-    args = parser.parse_args(["leaderboard", *map(str, three_results), "--out", str(tmp_path / "site")])
-    assert args.func is lb.cmd_leaderboard and args.overwrite is False
+def test_parser_and_command(tmp_path, three_results, capsys):
+    args = build_parser().parse_args(["leaderboard", *map(str, three_results), "--out", str(tmp_path / "site")])
+    assert args.func is cli_leaderboard.run and args.overwrite is False
     assert args.func(args) == 0
     assert str(tmp_path / "site" / "index.html") in capsys.readouterr().out
 
 
 def _cli(argv: list[str]) -> subprocess.CompletedProcess:
-    """`gi-bench leaderboard ...` when the CLI has it, else the same through add_parser (until it is wired)."""
+    """`gi-bench leaderboard ...` in a subprocess (the installed script, else ``python -m gi_bench.cli``)."""
     gi_bench = REPO / ".venv" / "bin" / "gi-bench"
-    wired = gi_bench.exists() and subprocess.run([str(gi_bench), "leaderboard", "--help"],
-                                                 capture_output=True).returncode == 0
-    if wired:
-        cmd = [str(gi_bench), "leaderboard", *argv]
-    else:
-        code = ("import argparse, sys\n"
-                "from gi_bench.benchmark.leaderboard import add_parser\n"
-                "from gi_bench.errors import GiBenchError\n"
-                "p = argparse.ArgumentParser(prog='gi-bench'); add_parser(p.add_subparsers(dest='command'))\n"
-                "a = p.parse_args(['leaderboard', *sys.argv[1:]])\n"
-                "try:\n    sys.exit(a.func(a))\n"
-                "except GiBenchError as e:\n    print(f'gi-bench: error: {e}', file=sys.stderr); sys.exit(2)\n")
-        cmd = [sys.executable, "-c", code, *argv]
-    return subprocess.run(cmd, capture_output=True, text=True, timeout=120)
+    cmd = [str(gi_bench)] if gi_bench.exists() else [sys.executable, "-m", "gi_bench.cli"]
+    return subprocess.run([*cmd, "leaderboard", *argv], capture_output=True, text=True, timeout=120)
 
 
 def test_cli_exit_codes(tmp_path, three_results):

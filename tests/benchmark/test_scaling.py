@@ -53,7 +53,6 @@ def test_bad_spec_is_refused():
 
 # --- the study: `gi-bench scaling` ---------------------------------------------------------------
 
-import argparse  # noqa: E402
 import csv  # noqa: E402
 import json  # noqa: E402
 import re  # noqa: E402
@@ -66,10 +65,11 @@ from gi_bench.benchmark.scaling import (  # noqa: E402
     CSV_COLUMNS,
     ScalingConfig,
     ScalingPoint,
-    add_parser,
     parse_primitives,
     run_scaling,
 )
+from gi_bench.cli import build_parser  # noqa: E402
+from gi_bench.cli import scaling as cli_scaling  # noqa: E402
 from gi_bench.errors import UsageError  # noqa: E402
 
 
@@ -131,16 +131,14 @@ def test_parse_primitives_accepts_scientific_and_plain_sizes():
 
 
 def _args(argv):
-    ap = argparse.ArgumentParser(prog="gi-bench")
-    add_parser(ap.add_subparsers(dest="command"))
-    return ap.parse_args(["scaling", *argv])
+    return build_parser().parse_args(["scaling", *argv])
 
 
 def test_command_line_parses_into_a_config(tmp_path):
     args = _args(["--out", str(tmp_path), "--primitives", "1e3,2e3", "--repeats", "4", "--limit-gb", "0.5",
                   "--mode", "train", "--kernels", "math"])
-    assert args.func is scaling.cmd_scaling
-    config = scaling.config_from_args(args)
+    assert args.func is cli_scaling.run
+    config = cli_scaling.from_args(args)
     assert config.primitives == (1000, 2000) and config.repeats == 4 and config.mode == "train"
     assert config.limit_bytes == 2**29 and config.threads == 1 and config.models == ("lte", "renderformer")
     assert config.curves() == [("lte", "-"), ("renderformer", "math")]
@@ -163,14 +161,14 @@ def test_help_text_renders(capsys):
 ])
 def test_bad_command_lines_are_one_line_usage_errors(tmp_path, argv, match):
     with pytest.raises(UsageError, match=match) as info:
-        scaling.config_from_args(_args(["--out", str(tmp_path), *argv]))
+        cli_scaling.from_args(_args(["--out", str(tmp_path), *argv]))
     assert "\n" not in str(info.value)
 
 
 @pytest.mark.skipif(torch.cuda.is_available(), reason="this machine has CUDA")
 def test_cuda_without_cuda_is_refused(tmp_path):
     with pytest.raises(UsageError, match="no CUDA device.*--device cpu"):
-        scaling.config_from_args(_args(["--out", str(tmp_path), "--device", "cuda"]))
+        cli_scaling.from_args(_args(["--out", str(tmp_path), "--device", "cuda"]))
 
 
 def test_unknown_preset_names_the_model(tmp_path, fake):
@@ -294,7 +292,7 @@ def test_rerun_with_other_settings_is_refused(tmp_path, fake, monkeypatch):
 
 def test_cmd_scaling_prints_a_table_and_the_paths(tmp_path, fake, capsys):
     fake(fail={("math", 512): "oom"})
-    rc = scaling.cmd_scaling(_args(["--out", str(tmp_path), "--primitives", "256,512", "--queries", "64",
+    rc = cli_scaling.run(_args(["--out", str(tmp_path), "--primitives", "256,512", "--queries", "64",
                                     "--repeats", "1", "--limit-gb", "1"]))
     out = capsys.readouterr().out
     assert rc == 0

@@ -6,24 +6,21 @@ from __future__ import annotations
 import json
 import math
 import shutil
-import subprocess
-import sys
 from pathlib import Path
 
 import numpy as np
 import pytest
+from helpers.cli import gi as run_gi
 
 from gi_bench.benchmark.score import ScoreConfig, score_submission, value_of
 from gi_bench.benchmark.submission import validate_results_document, write_predictions
 from gi_bench.errors import UsageError
 
 FROZEN = Path(__file__).resolve().parent / "data" / "frozen"
-SCRIPT = Path(sys.executable).with_name("gi-bench")
-GI = [str(SCRIPT)] if SCRIPT.exists() else [sys.executable, "-m", "gi_bench.cli"]
 
 
 def gi(*args):
-    return subprocess.run([*GI, *map(str, args)], capture_output=True, text=True, timeout=300)
+    return run_gi(*args, timeout=300)
 
 
 def _numbers(block: dict, prefix: str = "") -> dict[str, float]:

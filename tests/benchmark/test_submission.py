@@ -21,11 +21,11 @@ from gi_bench.benchmark.submission import (
     load_schema,
     schema_problems,
     schema_text,
-    validate_main,
     validate_results_document,
     validate_submission,
     write_predictions,
 )
+from gi_bench.cli.validate import validate_main
 from gi_bench.errors import UsageError
 from gi_bench.files import sha256_file
 
@@ -37,7 +37,8 @@ SPLIT = "val"
 def dataset(tmp_path_factory) -> Path:
     import io
 
-    from gi_bench.dataset.generate import GenerateConfig, LogProgress, generate_dataset
+    from gi_bench.pipeline.generate import GenerateConfig, generate_dataset
+    from gi_bench.progress import LogProgress
 
     out = tmp_path_factory.mktemp("data") / "tiny"
     generate_dataset(GenerateConfig(out=out, preset="tiny", num_scenes=3, references=False),

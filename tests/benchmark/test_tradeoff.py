@@ -200,8 +200,8 @@ def test_constant_model_error_is_large_and_time_prorated(result, tiny_data):
 
 
 def test_noise_floor_matches_the_closed_form(result, tiny_data):
+    from gi_bench.dataset.exr import read_exr
     from gi_bench.metrics.query import RELMSE_EPS
-    from gi_bench.render.exr import read_exr
 
     assert T.RELMSE_EPS == RELMSE_EPS
     report, _ = result
@@ -349,13 +349,13 @@ def test_out_is_refused_when_not_empty_and_failure_leaves_it_unchanged(tiny_data
 
 
 def test_cli_parser_and_overwrite(tiny_data, tmp_path, capsys):
-    import argparse
+    from gi_bench.cli import build_parser
+    from gi_bench.cli import tradeoff as cli_tradeoff
 
-    parser = argparse.ArgumentParser(prog="gi-bench")
-    T.add_parser(parser.add_subparsers())
+    parser = build_parser()
     out = tmp_path / "out"
     args = parser.parse_args(["tradeoff", "--data", str(tiny_data), "--out", str(out), "--max-spp", "2"])
-    assert args.func is T.cmd_tradeoff and args.split == "val" and args.submissions == []
+    assert args.func is cli_tradeoff.run and args.split == "val" and args.submissions == []
     assert args.func(args) == 0
     assert "path tracing 2 spp" in capsys.readouterr().out
     first = (out / T.JSON_NAME).read_text()

@@ -6,13 +6,13 @@ import sys
 
 import pytest
 
-from gi_bench.dataset.generate import GenerateConfig, generate_dataset
 from gi_bench.dataset.layout import GROUND_TRUTH_NAME
 from gi_bench.dataset.manifest import Manifest, SceneMeta
 from gi_bench.dataset.publish import PUBLIC_VIEW_KEYS, publish_dataset
 from gi_bench.errors import UsageError
 from gi_bench.files import sha256_file
 from gi_bench.generators.presets import get_preset
+from gi_bench.pipeline.generate import GenerateConfig, generate_dataset
 
 
 @pytest.fixture(scope="module")

@@ -1,102 +1,16 @@
 """The torch data loader: per-step batches that are a pure function of (seed, step), disjoint per rank,
-aligned to the ground truth by query_id, skipping view raster rows; plus a synthetic dataset writer that
-the baseline tests share (no Mitsuba: a few milliseconds per scene)."""
+aligned to the ground truth by query_id, skipping view raster rows; on the synthetic dataset of
+tests/helpers/datasets.py and the real tiny one."""
 
 from __future__ import annotations
 
-import os
-from pathlib import Path
-
 import numpy as np
-import pyarrow as pa
-import pyarrow.parquet as pq
 import pytest
 import torch
+from helpers.datasets import synthetic_target, tiny_dataset, write_synthetic_dataset
 
-from gi_bench.dataset.io import write_ground_truth, write_queries, write_scene_points
-from gi_bench.dataset.layout import DatasetLayout, scene_id
-from gi_bench.dataset.manifest import Manifest
-from gi_bench.dataset.schema import FORMAT_VERSION
 from gi_bench.dataset.torch_data import StepStream, TrainBatches, eval_scenes, load_scene, open_split
 from gi_bench.errors import UsageError
-
-
-def synthetic_target(scene_index: int, query_id: np.ndarray) -> np.ndarray:
-    """The irradiance the synthetic dataset stores for a query: a known function of (scene, query_id)."""
-    base = (np.asarray(query_id, np.float64) % 7 + 1) * (1 + 0.1 * scene_index)
-    return (base[:, None] * np.array([1.0, 0.5, 0.25])).astype(np.float32)
-
-
-def write_synthetic_dataset(root: Path, n_train: int = 4, n_val: int = 1, scene_points: int = 48,
-                            queries: int = 40, views: int = 0, ground_truth: str = "included",
-                            seed: int = 0) -> Path:
-    """A dataset folder with the real layout and files, random points and `synthetic_target` irradiance.
-
-    Ground-truth rows are shuffled against the query rows (readers must align by query_id). With
-    `views` > 0 the queries and ground truth get `views` extra raster rows (view_id >= 0, px, py) after
-    the surface rows (view_id == -1)."""
-    rng = np.random.default_rng(seed)
-    layout = DatasetLayout(root)
-    layout.scenes_dir.mkdir(parents=True)
-    splits = {"train": [scene_id("train", i) for i in range(n_train)],
-              "val": [scene_id("val", 1_000_000 + i) for i in range(n_val)]}
-    for k, sid in enumerate(splits["train"] + splits["val"]):
-        d = layout.scene_dir(sid)
-        d.mkdir()
-        write_scene_points(d / "scene_points.parquet", rng.random((scene_points, 12), dtype=np.float32))
-        m = queries + views
-        qvals = rng.random((m, 9), dtype=np.float32)
-        qid = (np.arange(m, dtype=np.uint32) * 3 + 5).astype(np.uint32)  # not 0..m-1: ids are ids, not rows
-        if views:
-            table = pa.table({"query_id": pa.array(qid),
-                              **{c: pa.array(qvals[:, j]) for j, c in enumerate(
-                                  ["x", "y", "z", "nx", "ny", "nz", "albedo_r", "albedo_g", "albedo_b"])},
-                              "view_id": pa.array(np.r_[np.full(queries, -1), np.zeros(views)].astype(np.int32)),
-                              "px": pa.array(np.r_[np.full(queries, -1), np.arange(views)].astype(np.int32)),
-                              "py": pa.array(np.zeros(m, np.int32))})
-            pq.write_table(table, d / "queries.parquet")
-        else:
-            write_queries(d / "queries.parquet", qvals, qid)
-        if ground_truth == "included":
-            perm = rng.permutation(m)
-            irr = synthetic_target(k, qid)
-            write_ground_truth(d / "ground_truth.parquet", qid[perm], irr[perm], 0.01 * irr[perm],
-                               np.full(m, 64, np.uint32))
-    manifest = Manifest(format_version=FORMAT_VERSION, gi_bench_version="test", preset="synthetic",
-                        preset_config={"name": "synthetic"}, seed=seed, num_scenes=n_train + n_val,
-                        splits=splits, files={}, ground_truth=ground_truth)
-    layout.manifest_path.write_text(manifest.to_json())
-    return root
-
-
-_TINY_DATASET: dict[str, Path] = {}
-
-
-def tiny_dataset(tmp_path_factory) -> Path:
-    """A real ``gi-bench generate --preset tiny`` dataset (2 train, 1 val, 1 test scene, with ground truth),
-    made once per test session whichever module asks first (10-150 s depending on the machine's load); under
-    pytest-xdist the workers share one copy (the first generates it under a file lock, the others wait).
-    Read-only for the tests. GI_BENCH_TEST_TINY_DATASET may name an existing one to skip generation."""
-    if "root" not in _TINY_DATASET:
-        given = os.environ.get("GI_BENCH_TEST_TINY_DATASET")
-        if given:
-            root = Path(given)
-        else:
-            from filelock import FileLock
-
-            from gi_bench.dataset.generate import GenerateConfig, generate_dataset
-
-            if os.environ.get("PYTEST_XDIST_WORKER"):
-                shared = tmp_path_factory.getbasetemp().parent / "tiny-dataset"  # this session's, all workers
-                shared.mkdir(exist_ok=True)
-            else:
-                shared = tmp_path_factory.mktemp("tiny-dataset")
-            root = shared / "data"
-            with FileLock(str(shared / ".lock")):
-                if not (root / "manifest.json").is_file():
-                    generate_dataset(GenerateConfig(out=root, preset="tiny", seed=0))
-        _TINY_DATASET["root"] = root
-    return _TINY_DATASET["root"]
 
 
 @pytest.fixture

@@ -4,7 +4,7 @@ Tier 1 compares with closed forms (furnace box; floor under a rectangular light,
 factor) within 3 standard errors of the pooled or per-point estimate, with enough samples that
 a 10 % bias would fail. Tier 2/3 checks the estimator's own error bars against a high-spp
 reference (a calibration test), adaptivity, the probe check's reason codes and determinism.
-Scenes are built directly with ``mi.load_dict``.
+Scenes are built directly with ``mi.load_dict`` (tests/helpers/mitsuba_scenes.py).
 """
 
 from __future__ import annotations
@@ -13,6 +13,19 @@ import math
 
 import numpy as np
 import pytest
+from helpers.analytic import rect_form_factor
+from helpers.mitsuba_scenes import (
+    LIGHT_HALF,
+    LIGHT_HEIGHT,
+    LIGHT_L,
+    furnace,
+    furnace_points,
+    light_over_floor,
+    rect,
+    rect_points,
+    room,
+    room_points,
+)
 from scipy import integrate, stats
 
 from gi_bench.render.backend import load_mitsuba
@@ -33,136 +46,6 @@ from gi_bench.render.estimator import (
 
 mi, dr, _INFO = load_mitsuba()
 T = mi.ScalarTransform4f
-
-
-# ---------------------------------------------------------------------------------------------
-# scene helpers
-
-
-def _frame(normal) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """(u, v, n): unit tangents with u × v = n."""
-    n = np.asarray(normal, float) / np.linalg.norm(normal)
-    axis = np.eye(3)[int(np.argmin(np.abs(n)))]
-    u = axis - n * (axis @ n)
-    u /= np.linalg.norm(u)
-    return u, np.cross(n, u), n
-
-
-def _rgb(value) -> list[float]:
-    return [float(x) for x in np.broadcast_to(value, 3)]
-
-
-def _rect(center, normal, half_u: float, half_v: float, albedo, radiance=None) -> dict:
-    """One-sided rectangle facing `normal` with half extents along the tangents of `_frame`."""
-    u, v, n = _frame(normal)
-    m = np.eye(4)
-    m[:3, 0], m[:3, 1], m[:3, 2], m[:3, 3] = u * half_u, v * half_v, n, center
-    d = {"type": "rectangle", "to_world": T(m.tolist()),
-         "bsdf": {"type": "diffuse", "reflectance": {"type": "rgb", "value": _rgb(albedo)}}}
-    if radiance is not None:
-        d["emitter"] = {"type": "area", "radiance": {"type": "rgb", "value": _rgb(radiance)}}
-    return d
-
-
-def _rect_points(center, normal, half_u: float, half_v: float, k: int, rng, margin: float = 0.1):
-    u, v, n = _frame(normal)
-    s = rng.uniform(-1 + margin, 1 - margin, (k, 2))
-    p = np.asarray(center, float) + s[:, :1] * half_u * u + s[:, 1:] * half_v * v
-    return p, np.tile(n, (k, 1))
-
-
-CUBE_FACES = [((0, 0, -1), (0, 0, 1)), ((0, 0, 1), (0, 0, -1)), ((-1, 0, 0), (1, 0, 0)),
-              ((1, 0, 0), (-1, 0, 0)), ((0, -1, 0), (0, 1, 0)), ((0, 1, 0), (0, -1, 0))]
-
-
-def furnace(albedo: float, radiance: float = 1.0):
-    """[-1, 1]³ box of six inward-facing rectangles, all emitting `radiance` with `albedo`."""
-    return mi.load_dict({"type": "scene", **{f"wall{i}": _rect(c, n, 1, 1, albedo, radiance)
-                                              for i, (c, n) in enumerate(CUBE_FACES)}})
-
-
-def furnace_points(k_per_face: int, rng):
-    ps, ns = zip(*(_rect_points(c, n, 1, 1, k_per_face, rng) for c, n in CUBE_FACES), strict=True)
-    return np.concatenate(ps), np.concatenate(ns)
-
-
-LIGHT_HALF = (0.5, 0.25)  # half extents along x, y of the light in the form-factor scene
-LIGHT_HEIGHT = 1.0
-LIGHT_L = np.array([10.0, 5.0, 2.0])
-
-
-def light_over_floor(radiance=LIGHT_L):
-    """A one-sided rectangular light at z = LIGHT_HEIGHT facing down (black BSDF) over a big floor."""
-    light = _rect((0, 0, LIGHT_HEIGHT), (0, 0, -1), 1, 1, 0.0, radiance)
-    u, v, n = _frame((0, 0, -1))  # place the x/y half extents on the world axes
-    m = np.eye(4)
-    m[:3, 0], m[:3, 1], m[:3, 2], m[:3, 3] = (LIGHT_HALF[0], 0, 0), (0, -LIGHT_HALF[1], 0), n, (0, 0, LIGHT_HEIGHT)
-    light["to_world"] = T(m.tolist())
-    return mi.load_dict({"type": "scene", "light": light, "floor": _rect((0, 0, 0), (0, 0, 1), 20, 20, 0.5)})
-
-
-def _corner_form_factor(a: float, b: float, c: float) -> float:
-    """Differential area → parallel rectangle [0, a] × [0, b] at height c, corner above the point."""
-    if a == 0 or b == 0:
-        return 0.0
-    A, B = a / c, b / c
-    ra, rb = math.sqrt(1 + A * A), math.sqrt(1 + B * B)
-    return (A / ra * math.atan(B / ra) + B / rb * math.atan(A / rb)) / (2 * math.pi)
-
-
-def rect_form_factor(px: float, py: float, x0: float, x1: float, y0: float, y1: float, h: float) -> float:
-    """Up-facing differential area at (px, py, 0) → parallel rectangle [x0,x1]×[y0,y1] at height h.
-
-    Signed sum of four corner rectangles: G(x, y) = sign(x)·sign(y)·F_corner(|x|, |y|) is the
-    form factor to [0, x] × [0, y] with orientation, and F = G(x1,y1) − G(x0,y1) − G(x1,y0) + G(x0,y0).
-    """
-    def g(x: float, y: float) -> float:
-        return math.copysign(1, x) * math.copysign(1, y) * _corner_form_factor(abs(x), abs(y), h)
-    x0, x1, y0, y1 = x0 - px, x1 - px, y0 - py, y1 - py
-    return g(x1, y1) - g(x0, y1) - g(x1, y0) + g(x0, y0)
-
-
-ROOM = 2.0
-ROOM_WALLS = {  # name: (center, inward normal, albedo)
-    "floor": ((1, 1, 0), (0, 0, 1), (0.6, 0.6, 0.6)),
-    "ceiling": ((1, 1, 2), (0, 0, -1), (0.7, 0.7, 0.7)),
-    "left": ((0, 1, 1), (1, 0, 0), (0.7, 0.2, 0.2)),
-    "right": ((2, 1, 1), (-1, 0, 0), (0.2, 0.7, 0.2)),
-    "back": ((1, 2, 1), (0, -1, 0), (0.5, 0.5, 0.6)),
-    "front": ((1, 0, 1), (0, 1, 0), (0.5, 0.5, 0.5)),
-}
-ROOM_LIGHT_HALF = 0.3
-BLOCK = ((1.3, 0.7, 0.5), 0.25)  # center, half size of a floating cube
-
-
-def room(light_radiance: float = 8.0, with_light: bool = True):
-    """Closed 2 m box room, coloured walls, a floating cube, a ceiling light 1 cm below the ceiling."""
-    d = {"type": "scene"}
-    for name, (c, n, a) in ROOM_WALLS.items():
-        d[name] = _rect(c, n, 1, 1, a)
-    if with_light:
-        d["light"] = _rect((1, 1, 1.99), (0, 0, -1), ROOM_LIGHT_HALF, ROOM_LIGHT_HALF, 0.0, light_radiance)
-    (cx, cy, cz), h = BLOCK
-    d["block"] = {"type": "cube", "to_world": T().translate([cx, cy, cz]) @ T().scale(h),
-                  "bsdf": {"type": "diffuse", "reflectance": {"type": "rgb", "value": [0.4, 0.5, 0.7]}}}
-    return mi.load_dict(d)
-
-
-def room_points(k: int, rng):
-    """k points on the floor (outside the cube's footprint), walls and ceiling (outside the light's)."""
-    ps, ns = [], []
-    (cx, cy, _), h = BLOCK
-    while sum(len(p) for p in ps) < k:
-        name = rng.choice(list(ROOM_WALLS))
-        c, n, _ = ROOM_WALLS[name]
-        p, nn = _rect_points(c, n, 1, 1, 1, rng, margin=0.05)
-        if name == "floor" and abs(p[0, 0] - cx) < h + 0.05 and abs(p[0, 1] - cy) < h + 0.05:
-            continue
-        if name == "ceiling" and max(abs(p[0, 0] - 1), abs(p[0, 1] - 1)) < ROOM_LIGHT_HALF + 0.05:
-            continue
-        ps.append(p)
-        ns.append(nn)
-    return np.concatenate(ps), np.concatenate(ns)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -247,8 +130,8 @@ def test_calibrated_against_high_spp_reference():
 def test_adaptive_sampling():
     scene = room()
     rng = np.random.default_rng(4)
-    bright_p, bright_n = _rect_points((0.8, 1.2, 0), (0, 0, 1), 0.15, 0.15, 10, rng, margin=0)  # under the light
-    dim_p, dim_n = _rect_points((0.3, 1.0, 2.0), (0, 0, -1), 0.2, 0.6, 10, rng, margin=0)  # ceiling: indirect
+    bright_p, bright_n = rect_points((0.8, 1.2, 0), (0, 0, 1), 0.15, 0.15, 10, rng, margin=0)  # under the light
+    dim_p, dim_n = rect_points((0.3, 1.0, 2.0), (0, 0, -1), 0.2, 0.6, 10, rng, margin=0)  # ceiling: indirect
     p, n = np.concatenate([bright_p, dim_p]), np.concatenate([bright_n, dim_n])
     target, lo, hi = 0.05, 32, 4096
     est = estimate_irradiance(scene, p, n, target_rel_error=target, min_spp=lo, max_spp=hi, seed=9)
@@ -314,9 +197,9 @@ def test_dark_scene_stops_at_min_spp_with_zero():
 
 
 def _probe_scene():
-    d = {"type": "scene", "floor": _rect((0, 0, 0), (0, 0, 1), 10, 10, 0.5),
-         "light": _rect((0, 0, 3), (0, 0, -1), 1, 1, 0.0, 5.0),
-         "black": _rect((-4, 0, 1), (1, 0, 0), 0.5, 0.5, 0.0),
+    d = {"type": "scene", "floor": rect((0, 0, 0), (0, 0, 1), 10, 10, 0.5),
+         "light": rect((0, 0, 3), (0, 0, -1), 1, 1, 0.0, 5.0),
+         "black": rect((-4, 0, 1), (1, 0, 0), 0.5, 0.5, 0.0),
          # a cube sunk into the floor (bottom 10 cm below it) and one floating 0.7 mm above it
          "sunk": {"type": "cube", "to_world": T().translate([2, 0, 0.2]) @ T().scale([0.5, 0.5, 0.3])},
          "floating": {"type": "cube", "to_world": T().translate([-2, 0, 0.3007]) @ T().scale([0.5, 0.5, 0.3])}}

@@ -18,6 +18,8 @@ import warnings
 
 import numpy as np
 import pytest
+from helpers.analytic import rect_form_factor
+from helpers.mitsuba_scenes import LIGHT_HALF, LIGHT_HEIGHT, LIGHT_L, T, mi, rect, room, room_points
 from scipy import stats
 
 from gi_bench.generators import generate_scene, get_preset
@@ -25,20 +27,6 @@ from gi_bench.points import sample_query_points
 from gi_bench.render.estimator import REJECT_REASONS, estimate_irradiance
 from gi_bench.render.mitsuba_scene import to_mitsuba
 from gi_bench.scene import Light, Material, Mesh, Scene
-
-from .test_estimator import (
-    LIGHT_HALF,
-    LIGHT_HEIGHT,
-    LIGHT_L,
-    ROOM_LIGHT_HALF,
-    ROOM_WALLS,
-    T,
-    _rect,
-    mi,
-    rect_form_factor,
-    room,
-    room_points,
-)
 
 XY = np.array([(0, 0), (0.3, 0.1), (-0.45, 0.2), (0.8, 0.0), (0.0, -0.6), (1.5, 1.0), (5.0, 3.0)])  # below/beside/far
 
@@ -55,7 +43,7 @@ def _expected_under_light(radiance=LIGHT_L) -> np.ndarray:
 
 def _light() -> dict:
     """The light of `light_over_floor`: one-sided, facing down, x/y half extents LIGHT_HALF."""
-    light = _rect((0, 0, LIGHT_HEIGHT), (0, 0, -1), 1, 1, 0.0, LIGHT_L)
+    light = rect((0, 0, LIGHT_HEIGHT), (0, 0, -1), 1, 1, 0.0, LIGHT_L)
     m = np.eye(4)
     m[:3, 0], m[:3, 1], m[:3, 2], m[:3, 3] = (LIGHT_HALF[0], 0, 0), (0, -LIGHT_HALF[1], 0), (0, 0, -1), \
         (0, 0, LIGHT_HEIGHT)
@@ -65,7 +53,7 @@ def _light() -> dict:
 
 def _raw_glossy_floor(bsdf: dict, floor_emission=None):
     """`light_over_floor` with the floor's BSDF replaced (and optionally emitting itself)."""
-    floor = _rect((0, 0, 0), (0, 0, 1), 20, 20, 0.5)
+    floor = rect((0, 0, 0), (0, 0, 1), 20, 20, 0.5)
     floor["bsdf"] = bsdf
     if floor_emission is not None:
         floor["emitter"] = {"type": "area", "radiance": {"type": "rgb", "value": floor_emission}}
@@ -120,7 +108,7 @@ def test_own_emission_is_not_irradiance():
 
 
 def _floor_with(emitter: dict, bsdf: dict | None = None):
-    floor = _rect((0, 0, 0), (0, 0, 1), 20, 20, 0.5)
+    floor = rect((0, 0, 0), (0, 0, 1), 20, 20, 0.5)
     floor["bsdf"] = bsdf or {"type": "roughconductor", "alpha": 0.3}
     return mi.load_dict({"type": "scene", "floor": floor, "emitter": emitter})
 
@@ -176,21 +164,8 @@ def test_gather_agrees_with_probe_on_lambertian_points():
     assert (np.abs(y_gather - y_probe) < 3 * se).all(), (y_gather / y_probe - 1, se / y_probe)
 
 
-def glossy_room():
-    """The closed test room with every wall and the cube glossy (principled, roughness 0.3)."""
-    d = {"type": "scene", "light": _rect((1, 1, 1.99), (0, 0, -1), ROOM_LIGHT_HALF, ROOM_LIGHT_HALF, 0.0, 8.0)}
-    for name, (c, nrm, a) in ROOM_WALLS.items():
-        w = _rect(c, nrm, 1, 1, a)
-        w["bsdf"] = {"type": "principled", "base_color": {"type": "rgb", "value": list(a)},
-                     "roughness": 0.3, "metallic": 0.3 if name in ("left", "back") else 0.0}
-        d[name] = w
-    d["block"] = {"type": "cube", "to_world": T().translate([1.3, 0.7, 0.5]) @ T().scale(0.25),
-                  "bsdf": {"type": "roughconductor", "alpha": 0.2}}
-    return mi.load_dict(d)
-
-
 def test_gather_stderr_is_calibrated_against_high_spp_reference():
-    scene = glossy_room()
+    scene = room(glossy=True)
     p, n = room_points(200, np.random.default_rng(12))
     est = estimate_irradiance(scene, p, n, min_spp=256, max_spp=256, seed=1)
     ref = estimate_irradiance(scene, p, n, min_spp=16384, max_spp=16384, seed=2)

@@ -7,6 +7,7 @@ import warnings
 
 import numpy as np
 import pytest
+from helpers.analytic import corner_form_factor
 
 from gi_bench.errors import UsageError
 from gi_bench.generators import generate_scene
@@ -262,17 +263,10 @@ def _irradiance_by_light_sampling(ms, p, n, count: int = 200_000, seed: int = 0)
     return np.asarray((weight * cos).numpy()).reshape(3, count).mean(axis=1)  # Color3f -> (3, count)
 
 
-def _rect_form_factor(a: float, b: float, c: float) -> float:
-    """Point to a parallel a × b rectangle at distance c, the point under one corner."""
-    x, y = a / c, b / c
-    return (x / math.sqrt(1 + x * x) * math.atan(y / math.sqrt(1 + x * x))
-            + y / math.sqrt(1 + y * y) * math.atan(x / math.sqrt(1 + y * y))) / (2 * math.pi)
-
-
 def test_emissive_mesh_and_rect_light_give_the_analytic_irradiance():
     radiance = 5.0
     h = 1.0
-    analytic = math.pi * radiance * 4.0 * _rect_form_factor(0.5, 0.25, h)  # 1 × 0.5 centred above
+    analytic = math.pi * radiance * 4.0 * corner_form_factor(0.5, 0.25, h)  # 1 × 0.5 centred above
     light = _rect_down(z=h, width=1.0, height=0.5, intensity=radiance)
     ms_light = to_mitsuba(Scene(lights=[light]))
     # the same rectangle as an emissive mesh facing down (CCW seen from below)

@@ -12,11 +12,11 @@ import subprocess
 import sys
 
 import pytest
+from helpers.cli import GI, RENDER_FAST
+from helpers.scenes import write_box_room
 
 from gi_bench.render import backend
 from gi_bench.render.backend import RenderBackendError, load_mitsuba, set_render_device
-
-from .test_render_usd import FAST, GI, write_box_room
 
 
 def _cuda_usable() -> bool:
@@ -57,7 +57,7 @@ def render_box_room(tmp_path, device: str):
     """`gi-bench render` of a small box room with --render-device DEVICE: (result, out folder)."""
     usd = write_box_room(tmp_path / "room.usda")
     out = tmp_path / "out"
-    r = subprocess.run([*GI, "render", str(usd), "--out", str(out), "--num-queries", "64", *FAST,
+    r = subprocess.run([*GI, "render", str(usd), "--out", str(out), "--num-queries", "64", *RENDER_FAST,
                         "--render-device", device], capture_output=True, text=True)
     return r, out
 

@@ -13,10 +13,12 @@ import math
 
 import numpy as np
 import pytest
+from helpers.scenes import LIGHT_RADIANCE, box_room, box_room_planes
 from scipy.ndimage import uniform_filter
 
+from gi_bench.dataset.exr import read_exr
 from gi_bench.generators import generate_scene, scene_rng
-from gi_bench.render.exr import read_exr
+from gi_bench.pipeline.views import write_view
 from gi_bench.render.mitsuba_scene import to_mitsuba
 from gi_bench.render.views import (
     EYE_HEIGHT,
@@ -33,68 +35,14 @@ from gi_bench.render.views import (
     place_cameras,
     render_path_traced,
     render_view,
-    write_view,
 )
-from gi_bench.scene import Box, Camera, Light, Material, Mesh, Room, Scene
+from gi_bench.scene import Box, Camera
 
 # ---------------------------------------------------------------------------------------------
-# the box room
+# the box room (tests/helpers/scenes.py)
 
-ROOM = (4.0, 3.0, 2.5)
-ALBEDO = {"floor": (0.3, 0.4, 0.5), "wall": (0.7, 0.6, 0.5), "ceiling": (0.8, 0.8, 0.8),
-          "block": (0.5, 0.3, 0.2), "panel": (0.6, 0.6, 0.6)}
-LIGHT_RADIANCE = 20.0
-BLOCK_LO, BLOCK_HI = np.array([1.5, 1.8, 0.0]), np.array([2.5, 2.4, 0.8])
 CAMERA = Camera("test", position=(0.5, 0.4, 1.6), target=(3.2, 2.4, 1.55), fov_deg=62.0, room=0)
 W, H = 48, 32
-
-
-def _quad(name: str, material: str, origin, u, v) -> Mesh:
-    """The quad origin + [0,1]·u + [0,1]·v, facing cross(u, v)."""
-    o, u, v = (np.asarray(a, float) for a in (origin, u, v))
-    n = np.cross(u, v) / np.linalg.norm(np.cross(u, v))
-    return Mesh(name, np.array([o, o + u, o + u + v, o + v]), [[0, 1, 2], [0, 2, 3]], np.tile(n, (4, 1)),
-                material, category=material)
-
-
-def box_room() -> Scene:
-    X, Y, Z = ROOM
-    lo, d = BLOCK_LO, BLOCK_HI - BLOCK_LO
-    meshes = [
-        _quad("floor", "floor", (0, 0, 0), (X, 0, 0), (0, Y, 0)),
-        _quad("ceiling", "ceiling", (0, 0, Z), (0, Y, 0), (X, 0, 0)),
-        _quad("wall_y0", "wall", (0, 0, 0), (0, 0, Z), (X, 0, 0)),
-        _quad("wall_y1", "wall", (0, Y, 0), (X, 0, 0), (0, 0, Z)),
-        _quad("wall_x0", "wall", (0, 0, 0), (0, Y, 0), (0, 0, Z)),
-        _quad("wall_x1", "wall", (X, 0, 0), (0, 0, Z), (0, Y, 0)),
-        _quad("block_top", "block", (lo[0], lo[1], d[2]), (d[0], 0, 0), (0, d[1], 0)),
-        _quad("block_y0", "block", lo, (d[0], 0, 0), (0, 0, d[2])),
-        _quad("block_y1", "block", (lo[0], lo[1] + d[1], 0), (0, 0, d[2]), (d[0], 0, 0)),
-        _quad("block_x0", "block", lo, (0, 0, d[2]), (0, d[1], 0)),
-        _quad("block_x1", "block", (lo[0] + d[0], lo[1], 0), (0, d[1], 0), (0, 0, d[2])),
-        # one-sided, in the air, facing +x: the camera sees its back
-        _quad("panel", "panel", (3.0, 0.5, 1.2), (0, 0.5, 0), (0, 0, 0.5)),
-    ]
-    tr = np.eye(4)
-    tr[:3, 3] = (2.0, 1.5, Z - 0.05)
-    light = Light("ceiling_light", "rect", tr, intensity=LIGHT_RADIANCE, width=1.0, height=0.6, room=0)
-    return Scene(meshes=meshes, materials={k: Material(k, albedo=v) for k, v in ALBEDO.items()}, lights=[light],
-                 rooms=[Room(0, 0.0, 0.0, X, Y, 0.0, Z)], solids=[Box(tuple((lo + BLOCK_HI) / 2), tuple(d / 2))],
-                 metadata={"name": "box_room"})
-
-
-def _planes() -> list[tuple[np.ndarray, int, float, np.ndarray, np.ndarray, tuple]]:
-    """(normal, axis, coordinate, lo, hi, albedo) of every query surface of the box room."""
-    X, Y, Z = ROOM
-    lo, hi = BLOCK_LO, BLOCK_HI
-    e = np.eye(3)
-    out = [(e[2], 2, 0.0, (0, 0, 0), (X, Y, 0), "floor"), (-e[2], 2, Z, (0, 0, Z), (X, Y, Z), "ceiling"),
-           (e[1], 1, 0.0, (0, 0, 0), (X, 0, Z), "wall"), (-e[1], 1, Y, (0, Y, 0), (X, Y, Z), "wall"),
-           (e[0], 0, 0.0, (0, 0, 0), (0, Y, Z), "wall"), (-e[0], 0, X, (X, 0, 0), (X, Y, Z), "wall"),
-           (e[2], 2, hi[2], (lo[0], lo[1], hi[2]), hi, "block"), (-e[1], 1, lo[1], lo, (hi[0], lo[1], hi[2]), "block"),
-           (e[1], 1, hi[1], (lo[0], hi[1], 0), hi, "block"), (-e[0], 0, lo[0], lo, (lo[0], hi[1], hi[2]), "block"),
-           (e[0], 0, hi[0], (hi[0], lo[1], 0), hi, "block")]
-    return [(n, a, c, np.asarray(lo_, float), np.asarray(hi_, float), ALBEDO[m]) for n, a, c, lo_, hi_, m in out]
 
 
 @pytest.fixture(scope="module")
@@ -194,7 +142,7 @@ def test_raster_on_known_surfaces():
 
     # every point lies on exactly the known surface, with its normal and albedo
     matched = np.zeros(len(pos), bool)
-    for normal, axis, coord, lo, hi, albedo in _planes():
+    for normal, axis, coord, lo, hi, albedo in box_room_planes():
         on = ((np.abs(pos[:, axis] - coord) < 1e-4) & (nrm @ normal > 0.99999)
               & (pos >= lo - 1e-4).all(1) & (pos <= hi + 1e-4).all(1))
         np.testing.assert_allclose(nrm[on], np.tile(normal, (on.sum(), 1)), atol=1e-6)

@@ -39,7 +39,8 @@ from pathlib import Path
 import numpy as np
 import pyarrow.parquet as pq
 import pytest
-from dataset.helpers import GI, scene_hashes, scratch
+from helpers.cli import GI, gi
+from helpers.datasets import scene_hashes, scratch
 
 from gi_bench.dataset.manifest import Manifest
 
@@ -73,10 +74,6 @@ sys.exit(main(sys.argv[1:]))
 
 
 # --- helpers ---------------------------------------------------------------------------------------
-
-
-def gi(*args, timeout=600) -> subprocess.CompletedProcess:
-    return subprocess.run([*GI, *map(str, args)], capture_output=True, text=True, timeout=timeout)
 
 
 def gi_killed_at(point: str, *args, timeout=600) -> subprocess.CompletedProcess:

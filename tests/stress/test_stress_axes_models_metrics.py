@@ -13,7 +13,8 @@ import pytest
 import torch
 from torch import nn
 
-from gi_bench.benchmark.stress import Check, StressContext, axes_metrics, axes_models
+from gi_bench.benchmark.stress import axes_metrics, axes_models
+from gi_bench.benchmark.stress.checks import Check, StressContext
 
 ROOT = Path(__file__).resolve().parents[2]
 CHECKPOINTS = [p for p in (ROOT / "checkpoints" / "lte-tiny" / "model.pt",

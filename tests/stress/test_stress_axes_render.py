@@ -17,8 +17,8 @@ import numpy as np
 import pytest
 from scipy import integrate
 
-from gi_bench.benchmark.stress import Check, StressContext
 from gi_bench.benchmark.stress import axes_render as ar
+from gi_bench.benchmark.stress.checks import Check, StressContext
 from gi_bench.render.mitsuba_scene import FAR_FROM_ORIGIN, ConversionWarning, to_mitsuba
 
 

@@ -4,21 +4,15 @@ shows the report."""
 from __future__ import annotations
 
 import json
-import subprocess
-import sys
 from pathlib import Path
 
 import pytest
+from helpers.cli import gi
 
-from gi_bench.benchmark.stress import StressConfig, check, run_stress
+from gi_bench.benchmark.stress.checks import check
+from gi_bench.benchmark.stress.suite import StressConfig, run_stress
 
-SCRIPT = Path(sys.executable).with_name("gi-bench")
-GI = [str(SCRIPT)] if SCRIPT.exists() else [sys.executable, "-m", "gi_bench.cli"]
 FROZEN_RESULTS = Path(__file__).resolve().parents[1] / "benchmark" / "data" / "frozen" / "results.json"
-
-
-def gi(*args, timeout=600):
-    return subprocess.run([*GI, *map(str, args)], capture_output=True, text=True, timeout=timeout)
 
 
 def test_the_command_writes_the_report_and_the_leaderboard_shows_it(tmp_path):
@@ -47,7 +41,7 @@ def test_the_command_writes_the_report_and_the_leaderboard_shows_it(tmp_path):
 
 
 def test_a_failing_or_crashing_axis_is_a_failed_check_and_the_run_still_reports(tmp_path, monkeypatch):
-    import gi_bench.benchmark.stress as stress
+    import gi_bench.benchmark.stress.suite as stress
 
     def fails(ctx):
         yield check("demo_fail", "case", "suite", "a value over its tolerance", 2.0, 1.0)
@@ -75,7 +69,7 @@ def test_bad_input_is_one_line_and_exit_2(tmp_path, args, needle):
 
 
 def test_a_documented_limitation_is_reported_as_known_and_does_not_fail_the_run(tmp_path, monkeypatch):
-    import gi_bench.benchmark.stress as stress
+    import gi_bench.benchmark.stress.suite as stress
 
     def limited(ctx):
         c = check("demo_known", "case", "reference", "a value over its tolerance", 2.0, 1.0)

@@ -6,8 +6,8 @@ from pathlib import Path
 
 import pytest
 
-from gi_bench.benchmark.stress import StressContext
 from gi_bench.benchmark.stress.axes_geometry import VARIANTS, degenerate_geometry
+from gi_bench.benchmark.stress.checks import StressContext
 
 
 def _run(tmp_path: Path):

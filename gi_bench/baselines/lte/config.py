@@ -2,7 +2,7 @@
 
 The presets are an explicit dict, `PRESETS` (name -> field overrides on the dataclass defaults):
 
-- ``paper``: the published configuration (BACKGROUND.md): two grouping stages (sample N/2, k=32,
+- ``paper``: the published configuration of the light transport embedding: two grouping stages (sample N/2, k=32,
   widths 64 then 128: 20k scene points -> 10k -> 5k anchors), a PTv3 U-Net on the anchors
   (grid 0.01, enc_depths (2,2,2,6,2), enc_channels (128,128,128,256,256), heads (4,4,4,8,8),
   patch 1024, strides (2,2,2,2), dec_depths (2,2,2,2), dec_channels (128,128,256,256), orders
@@ -13,7 +13,7 @@ The presets are an explicit dict, `PRESETS` (name -> field overrides on the data
   ``decoder_weight_hidden``: 128, our choice). Whether the published grid size 0.01 is in metres or in
   normalized units is not stated; here it is normalized (see below). ~40 M parameters (published: ~42 M).
 - ``default``: the same as ``paper`` (the registry's default preset for ``lte``).
-- ``tiny``: trains on a 2-core CPU (~0.4 M parameters): voxel-grid sampling instead of exact FPS, grouping
+- ``tiny``: trains on a 2-core CPU (~0.5 M parameters): voxel-grid sampling instead of exact FPS, grouping
   widths 32, 64 with k 16, a 3-stage U-Net (widths 32-48, one block per stage, patch 64, grid 0.02), and a
   decoder of 2 blocks, width 64, k 16, position / weight MLP hidden widths 16 / 32.
 

@@ -21,7 +21,8 @@ code bits, and attention patches are cut per cloud.
   averaged, codes shifted; then LayerNorm + GELU. Unpooling adds the coarse features (after
   Linear + LN + GELU) to the skip features of the finer level (after their own Linear + LN + GELU).
 - Data-dependent index steps (voxel grid, serialization codes, patch layouts, neighbour tables, pooling
-  cells) are the registered operators of `ops`, so a one-cloud forward (``offsets=None``) can be traced.
+  cells) are the registered operators of `ops` (eager code in `kernels`), so a one-cloud forward
+  (``offsets=None``) can be traced.
 - Stem: Linear + LayerNorm + GELU (PTv3 uses a 5x5x5 sparse conv stem; here the grouping stages
   in front have already aggregated each anchor's neighbourhood).
 """
@@ -37,7 +38,7 @@ from torch import nn
 
 from gi_bench.baselines.lte import ops
 from gi_bench.baselines.lte.config import LTEConfig
-from gi_bench.baselines.lte.serialization import CODE_BITS, DEPTH
+from gi_bench.baselines.lte.serialization import CODE_BITS
 from gi_bench.baselines.lte.sparse_conv import NeighbourTable, SubMConv3d, build_neighbour_table
 
 
@@ -84,25 +85,6 @@ def _capturing() -> bool:
     return torch.jit.is_tracing() or torch.compiler.is_compiling() or torch.compiler.is_exporting()
 
 
-def patch_layout_impl(order: torch.Tensor, batch: torch.Tensor, num_clouds: int,
-                      patch_size: int) -> tuple[torch.Tensor, torch.Tensor]:
-    """Eager ``gi_bench::patch_layout``: cut each cloud's points (in `order`) into patches of K slots."""
-    device = order.device
-    counts = torch.bincount(batch, minlength=num_clouds)
-    k = max(1, min(patch_size, int(counts.max())))
-    per_cloud = (counts + k - 1) // k
-    patch_start = torch.cumsum(per_cloud, 0) - per_cloud
-    point_start = torch.cumsum(counts, 0) - counts
-    cloud = torch.repeat_interleave(torch.arange(counts.shape[0], device=device), counts)
-    position = torch.arange(order.shape[0], device=device)
-    slot = patch_start[cloud] * k + (position - point_start[cloud])
-    total = int(per_cloud.sum())
-    index = torch.full((total * k,), -1, dtype=torch.long, device=device)
-    index[slot] = order
-    index = index.view(total, k)
-    return index, index >= 0  # always a mask (an operator's outputs are tensors); `PointLevel.patches` decides
-
-
 def make_level(coord, grid, batch, num_clouds, orders, codes=None, shuffle=False) -> PointLevel:
     """A `PointLevel`; `codes` [O, N] in `orders`' order are computed from `grid` when not given."""
     if codes is None:
@@ -112,26 +94,6 @@ def make_level(coord, grid, batch, num_clouds, orders, codes=None, shuffle=False
         perm = torch.randperm(len(orders)).tolist()
         orders, codes = [orders[i] for i in perm], codes[perm]
     return PointLevel(coord=coord, grid=grid, batch=batch, num_clouds=num_clouds, codes=codes, orders=orders)
-
-
-def pool_cells_impl(key: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
-    """Eager ``gi_bench::pool_cells``: (cell of each point [N], points per cell [C], first point of each cell [C]),
-    cells in increasing key order."""
-    _, cluster, counts = torch.unique(key, sorted=True, return_inverse=True, return_counts=True)
-    head = torch.argsort(cluster, stable=True)[torch.cumsum(counts, 0) - counts]
-    return cluster, counts, head
-
-
-def grid_coordinates_impl(coord: torch.Tensor, batch: torch.Tensor, num_clouds: int, grid_size: float) -> torch.Tensor:
-    """Eager ``gi_bench::grid_coordinates``: [N, 3] positions -> [N, 3] int64 voxel coordinates from each cloud's
-    own minimum corner; ValueError if a cloud spans 2^16 cells or more."""
-    low = coord.new_full((num_clouds, 3), float("inf")).scatter_reduce(
-        0, batch[:, None].expand(-1, 3), coord, "amin", include_self=True)
-    grid = torch.floor((coord - low[batch]) / grid_size).long()
-    if grid.numel() and int(grid.max()) >= 1 << DEPTH:
-        raise ValueError(f"a point cloud spans more than {1 << DEPTH} cells of grid_size "
-                         f"{grid_size}; normalize positions or raise grid_size")
-    return grid
 
 
 # ---------------------------------------------------------------------------------------------- layers

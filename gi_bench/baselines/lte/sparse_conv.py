@@ -3,12 +3,13 @@
 A submanifold convolution computes outputs only at occupied voxels and reads only occupied
 voxels, so on a sparse set of voxels it equals a dense `torch.nn.functional.conv3d` (zero padded)
 evaluated at those voxels. The neighbour table is built once per point cloud level and shared by
-every block at that level:
+every block at that level (operator ``gi_bench::neighbour_table``, eager code
+`kernels.neighbour_table_tensors`):
 
 - voxel keys ``(cloud << 48) | (x << 32) | (y << 16) | z`` (16 bits per axis) are sorted and made
   unique; several points in one voxel share it (their features are averaged into the voxel, and
   each gets its voxel's output);
-- for each of the 3x3x3 offsets, `torch.searchsorted` finds the neighbour voxel's row (or -1).
+- for each of the 3x3x3 offsets (`kernels._OFFSETS`), `torch.searchsorted` finds the neighbour voxel's row (or -1).
 
 Weight layout: [27, C_in, C_out], offset index ``(dx+1)·9 + (dy+1)·3 + (dz+1)``, i.e. conv3d's
 ``weight[:, :, dx+1, dy+1, dz+1].T`` on a grid laid out [C, X, Y, Z].
@@ -22,13 +23,7 @@ from dataclasses import dataclass
 import torch
 from torch import nn
 
-_AXIS_BITS = 16
-_OFFSETS = [(dx, dy, dz) for dx in (-1, 0, 1) for dy in (-1, 0, 1) for dz in (-1, 0, 1)]
-
-
-def voxel_keys(batch: torch.Tensor, grid: torch.Tensor) -> torch.Tensor:
-    """[N] cloud index, [N, 3] int64 grid coords in [0, 2^16) -> [N] int64 keys sorted like (cloud, x, y, z)."""
-    return (batch << (3 * _AXIS_BITS)) | (grid[:, 0] << (2 * _AXIS_BITS)) | (grid[:, 1] << _AXIS_BITS) | grid[:, 2]
+from gi_bench.baselines.lte import ops
 
 
 @dataclass
@@ -47,30 +42,8 @@ class NeighbourTable:
 def build_neighbour_table(batch: torch.Tensor, grid: torch.Tensor) -> NeighbourTable:
     """The `NeighbourTable` of points with cloud index `batch` [N] and grid coordinates `grid` [N, 3], from the
     operator ``gi_bench::neighbour_table`` (the voxel count is data-dependent, see `ops`)."""
-    from gi_bench.baselines.lte import ops
-
     inverse, counts, neighbours = ops.neighbour_table(batch, grid)
     return NeighbourTable(inverse=inverse, counts=counts, neighbours=neighbours)
-
-
-def neighbour_table_tensors(batch: torch.Tensor, grid: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
-    """(inverse [N], counts [V], neighbours [V, 27]) of `NeighbourTable`, computed eagerly."""
-    keys = voxel_keys(batch, grid)
-    unique, inverse, counts = torch.unique(keys, sorted=True, return_inverse=True, return_counts=True)
-    # One representative point per voxel gives the voxel's cloud and coordinates.
-    rep = torch.zeros(unique.shape[0], dtype=torch.long, device=keys.device)
-    rep.scatter_(0, inverse, torch.arange(keys.shape[0], device=keys.device))
-    vb, vg = batch[rep], grid[rep]
-    limit = (1 << _AXIS_BITS) - 1
-    columns = []
-    for dx, dy, dz in _OFFSETS:
-        g = vg + torch.tensor([dx, dy, dz], device=vg.device)
-        inside = ((g >= 0) & (g <= limit)).all(1)
-        k = voxel_keys(vb, g.clamp(0, limit))
-        pos = torch.searchsorted(unique, k).clamp(max=unique.shape[0] - 1)
-        found = inside & (unique[pos] == k)
-        columns.append(torch.where(found, pos, torch.full_like(pos, -1)))
-    return inverse, counts, torch.stack(columns, 1)
 
 
 class SubMConv3d(nn.Module):

@@ -8,9 +8,9 @@ switches (SwiGLU, pre-RMSNorm, no biases in attention) are fixed in `model.py`.
 
 Presets (an explicit dict, `PRESETS`):
 
-- ``paper`` (= ``default``): the published sizes quoted in BACKGROUND.md ("The quadratic baseline"): encoder 12
+- ``paper`` (= ``default``): the published sizes of the quadratic baseline (RenderFormer, above): encoder 12
   layers, width 768, 6 heads, 16 registers, QK-norm; decoder 6 layers (RenderFormer's view-dependent stage depth).
-  BACKGROUND.md does not give the SwiGLU hidden width; 3072 = 4 × 768 is our choice. It has 170.1M parameters
+  Those sizes do not include the SwiGLU hidden width; 3072 = 4 × 768 is our choice. It has 170.1M parameters
   against RenderFormer-base's published 205M: our decoder layers are cross-attention only (queries are independent
   points, not 8×8-pixel ray bundles that also attend to each other) and there is no ray-bundle / image head.
 - ``tiny``: width 64, 3 + 2 layers, 2 heads, 4 registers: 0.34M parameters, trains on a 2-core CPU.
@@ -167,7 +167,7 @@ class RenderFormerConfig:
 
 
 PRESETS: dict[str, RenderFormerConfig] = {
-    # The published RenderFormer sizes (BACKGROUND.md, "The quadratic baseline").
+    # The published RenderFormer sizes (module docstring, ``paper``).
     "paper": RenderFormerConfig(),
     # What the model registry builds when no preset is named: the published sizes, as for the other baselines.
     "default": RenderFormerConfig(),

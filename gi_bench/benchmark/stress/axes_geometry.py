@@ -2,7 +2,7 @@
 
 The scene: a closed 4 × 3 × 2.5 m box room (grey Lambertian, albedo 0.5, faces wound towards the inside)
 lit by a 1 × 1 m UsdLux RectLight under the ceiling, written with `pxr` the way a third-party tool
-would, then put through the same path as ``gi-bench render`` (`gi_bench.render.render_usd`: USD reader,
+would, then put through the same path as ``gi-bench render`` (`gi_bench.pipeline.render_usd`: USD reader,
 Mitsuba conversion, query sampling, probe check, estimator). Variants of the floor mesh:
 
 - ``zero_area``: extra faces with three collinear corners and with a repeated corner index;
@@ -42,7 +42,7 @@ from pathlib import Path
 
 import numpy as np
 
-from gi_bench.benchmark.stress import Check, StressContext, check
+from gi_bench.benchmark.stress.checks import Check, StressContext, check
 
 AXIS = "degenerate_geometry"
 ROOM = (4.0, 3.0, 2.5)
@@ -155,8 +155,9 @@ def fixed_queries(path: Path, per_face: int, rng: np.random.Generator) -> Path:
 
 
 def _render(ctx: StressContext, usd: Path, name: str, queries: Path | None, n_sampled: int):
+    from gi_bench.dataset.align import align_query_ids
     from gi_bench.dataset.io import read_ground_truth, read_queries
-    from gi_bench.render.render_usd import RenderConfig, render_usd
+    from gi_bench.pipeline.render_usd import RenderConfig, render_usd
 
     out = ctx.scratch / "geometry" / name
     report = render_usd(RenderConfig(scene=usd, out=out, queries_file=queries,
@@ -165,8 +166,7 @@ def _render(ctx: StressContext, usd: Path, name: str, queries: Path | None, n_sa
                                      max_spp=256 if ctx.quick else 2048, seed=ctx.seed, views=0, pt_spp=0))
     qid, q = read_queries(out / "queries.parquet")
     gt = read_ground_truth(out / "ground_truth.parquet")
-    order = np.argsort(gt["query_id"])
-    pos = order[np.searchsorted(gt["query_id"][order], qid)]
+    pos = align_query_ids(gt["query_id"], qid)
     return report, qid, q, gt["irradiance"][pos].astype(np.float64), gt["stderr"][pos].astype(np.float64)
 
 

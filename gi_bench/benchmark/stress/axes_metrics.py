@@ -27,7 +27,7 @@ from collections.abc import Iterable
 
 import numpy as np
 
-from gi_bench.benchmark.stress import Check, StressContext, check
+from gi_bench.benchmark.stress.checks import Check, StressContext, check
 
 AXIS = "metrics"
 HUGE = (1e30, 3e38)

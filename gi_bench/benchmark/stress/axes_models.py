@@ -42,7 +42,7 @@ import math
 import time
 from collections.abc import Iterable
 
-from gi_bench.benchmark.stress import Check, StressContext, check
+from gi_bench.benchmark.stress.checks import Check, StressContext, check
 
 AXIS = "model_numerics"
 FORMATS = {"bf16": ("bfloat16", 8), "fp16": ("float16", 11)}  # name -> (torch dtype name, significant bits)

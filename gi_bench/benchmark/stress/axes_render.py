@@ -5,8 +5,8 @@ reference pipeline), checked against a closed form where one exists and otherwis
 scene unstressed. Tolerances come from the estimator's own standard error σ (per point and channel),
 so they hold at any sample count. Fixed sample counts (``min_spp = max_spp``) avoid the stopping bias
 of the adaptive schedule, except in the analytic light cases (point under a light, tiny emitter, grazing
-light), which run the production schedule at a 2 % target (its stopping bias, ≈ −0.07 × target per the
-estimator's docstring, is far below 4 σ). Every run is seeded (`StressContext.seed`): checks are
+light), which run the production schedule at a 2 % target (its stopping bias, ≈ −0.07 × target per
+docs/references.md, is far below 4 σ). Every run is seeded (`StressContext.seed`): checks are
 deterministic. Quick profile: ~15 s for the three axes on 2 cores.
 
 ``light_scale`` (light radiance × 10^k, k = −4 … 6)
@@ -69,7 +69,7 @@ from collections.abc import Callable, Iterator
 
 import numpy as np
 
-from gi_bench.benchmark.stress import Check, StressContext, check
+from gi_bench.benchmark.stress.checks import Check, StressContext, check
 from gi_bench.scene import Light, Material, Mesh, Scene
 
 SCALE_EXPONENTS = tuple(range(-4, 7))  # light radiance × 10^k

@@ -5,10 +5,36 @@ from __future__ import annotations
 import html
 import json
 import math
+from dataclasses import dataclass
+from pathlib import Path
 
-from gi_bench.benchmark.stress import REPORT_HTML, REPORT_JSON, REPORT_MD, Check
+from gi_bench.benchmark.stress.checks import Check
 from gi_bench.machine import cpu_description
 from gi_bench.timestamps import utc_now
+
+REPORT_JSON, REPORT_MD, REPORT_HTML = "stress.json", "stress.md", "stress.html"
+
+
+@dataclass
+class StressReport:
+    out: Path
+    checks: list[Check]
+    seconds: float
+
+    @property
+    def failed(self) -> list[Check]:
+        """Failed checks that are not documented limitations (these set the exit code)."""
+        return [c for c in self.checks if not c.passed and not c.known]
+
+    @property
+    def known(self) -> list[Check]:
+        return [c for c in self.checks if not c.passed and c.known]
+
+    def summary_line(self) -> str:
+        passed = sum(c.passed for c in self.checks)
+        return (f"gi-bench: stress: {len(self.checks)} checks, {passed} passed, {len(self.failed)} failed, "
+                f"{len(self.known)} known limitation(s), in {self.seconds:.1f} s; report in "
+                f"{str(self.out / REPORT_MD)!r}")
 
 
 def _fmt(v) -> str:
@@ -72,7 +98,8 @@ def text_table(checks: list[Check]) -> str:
     return "\n".join(out)
 
 
-def write_report(report, config) -> None:
+def write_report(report: StressReport, config) -> None:
+    """Write stress.json, stress.md and stress.html of `report` (a run of `config`) into ``report.out``."""
     from gi_bench import __version__
     from gi_bench.files import atomic_write_text
 

@@ -5,14 +5,13 @@ import time
 
 import pytest
 import torch
+from helpers.point_clouds import box_room_points, smooth_target
 
 from gi_bench.baselines import registry
 from gi_bench.baselines.common import ModelInputError
 from gi_bench.baselines.losses import relative_l2_log_loss
-from gi_bench.baselines.lte import LightTransportEmbedding, LTEConfig, sampling
+from gi_bench.baselines.lte import LightTransportEmbedding, LTEConfig, kernels, sampling
 from gi_bench.baselines.lte.decoder import VectorCrossAttentionBlock
-
-from .helpers import box_room, smooth_target
 
 # Permutation tolerance (also in the model docstring): relative to the largest output; measured 0.0 on this scene
 # with both samplers: ties in voxels / distances are the only order dependence, and the room has none.
@@ -27,7 +26,7 @@ def tiny(**changes) -> LightTransportEmbedding:
 # ------------------------------------------------------------------------------------------ contract
 def test_shapes_dtype_positivity_and_encode_decode_equal_forward():
     model = tiny()
-    scene, query = box_room(600, 100)
+    scene, query = box_room_points(600, 100)
     with torch.no_grad():
         out = model(scene, query)
         again = model.decode(model.encode(scene), query)
@@ -39,7 +38,7 @@ def test_shapes_dtype_positivity_and_encode_decode_equal_forward():
 
 def test_float64_inputs_are_accepted_and_cast_to_the_model_dtype():
     model = tiny()
-    scene, query = box_room(400, 50)
+    scene, query = box_room_points(400, 50)
     with torch.no_grad():
         out32 = model(scene, query)
         out64 = model(scene.double(), query.double())
@@ -49,7 +48,7 @@ def test_float64_inputs_are_accepted_and_cast_to_the_model_dtype():
 
 def test_inputs_on_another_device_than_the_model_are_a_clear_error():
     model = tiny()
-    scene, query = box_room(100, 10)
+    scene, query = box_room_points(100, 10)
     with pytest.raises(ModelInputError, match="scene_points is on meta but the model is on cpu"):
         model(scene.to("meta"), query)
     with pytest.raises(ModelInputError, match="query_points is on meta"):
@@ -58,7 +57,7 @@ def test_inputs_on_another_device_than_the_model_are_a_clear_error():
 
 def test_encode_batch_matches_single_encodes():
     model = tiny()
-    (a, qa), (b, _) = box_room(500, 40, seed=1), box_room(700, 40, seed=2)
+    (a, qa), (b, _) = box_room_points(500, 40, seed=1), box_room_points(700, 40, seed=2)
     with torch.no_grad():
         batched = model.encode_batch([a, b])
         single = model.encode(a)
@@ -66,7 +65,7 @@ def test_encode_batch_matches_single_encodes():
 
 
 def test_query_chunking_does_not_change_predictions():
-    scene, query = box_room(500, 300)
+    scene, query = box_room_points(500, 300)
     with torch.no_grad():
         whole = tiny()(scene, query)
         chunked = tiny(query_chunk=7)(scene, query)
@@ -76,7 +75,7 @@ def test_query_chunking_does_not_change_predictions():
 @pytest.mark.parametrize("sampler", ["voxel", "fps"])
 def test_permuting_scene_points_leaves_eval_output_nearly_unchanged(sampler):
     model = tiny(sampler=sampler)
-    scene, query = box_room(1500 if sampler == "voxel" else 600, 200)
+    scene, query = box_room_points(1500 if sampler == "voxel" else 600, 200)
     with torch.no_grad():
         ref = model(scene, query)
         worst = 0.0
@@ -88,7 +87,7 @@ def test_permuting_scene_points_leaves_eval_output_nearly_unchanged(sampler):
 
 def test_eval_outputs_repeat_exactly():
     model = tiny()
-    scene, query = box_room(500, 30)
+    scene, query = box_room_points(500, 30)
     with torch.no_grad():
         assert torch.equal(model(scene, query), model(scene, query))
 
@@ -109,7 +108,7 @@ def test_malformed_inputs_raise_model_input_error(scene, query, match):
 @pytest.mark.parametrize("bad", [float("nan"), float("inf")])
 def test_non_finite_inputs_raise_model_input_error(bad):
     model = tiny()
-    scene, query = box_room(50, 5)
+    scene, query = box_room_points(50, 5)
     s2 = scene.clone()
     s2[7, 10] = bad
     with pytest.raises(ModelInputError, match="scene_points has non-finite values in 1 rows"):
@@ -127,14 +126,14 @@ def test_scenes_smaller_than_k_or_a_patch_work(n):
     """Documented behaviour: k (grouping and decoder) is clamped to the points available; a cloud smaller than
     a patch is one padded patch."""
     model = tiny()
-    scene, query = box_room(n, 20)
+    scene, query = box_room_points(n, 20)
     with torch.no_grad():
         out = model(scene, query)
     assert out.shape == (20, 3) and bool(torch.isfinite(out).all()) and bool((out >= 0).all())
 
 
 def test_all_points_in_one_spot_work():
-    scene, query = box_room(30, 5)
+    scene, query = box_room_points(30, 5)
     scene[:, :3] = 1.0
     with torch.no_grad():
         out = tiny()(scene, query)
@@ -225,7 +224,7 @@ def test_decoder_block_attention_dropout_applies_in_training_only():
 def test_cpu_row_blocks_do_not_change_predictions(monkeypatch):
     from gi_bench.baselines.lte import decoder
 
-    scene, query = box_room(800, 300)
+    scene, query = box_room_points(800, 300)
     model = tiny()
     with torch.no_grad():
         whole = model(scene, query)
@@ -236,7 +235,7 @@ def test_cpu_row_blocks_do_not_change_predictions(monkeypatch):
 
 @pytest.mark.parametrize("k", [1, 8, 32])
 def test_grid_knn_finds_the_exact_neighbours(k):
-    scene, query = box_room(3000, 500, seed=k)
+    scene, query = box_room_points(3000, 500, seed=k)
     points, queries = scene[:, :3], query[:, :3]
     got = sampling.grid_knn(queries, points, k)
     want = sampling.brute_force_knn(queries, points, k)
@@ -255,14 +254,14 @@ def test_knn_clamps_k_and_handles_isolated_queries():
 
 
 def test_voxel_sampler_returns_distinct_points_and_auto_switches_above_fps_max_points(monkeypatch):
-    xyz = box_room(5000, 1)[0][:, :3]
+    xyz = box_room_points(5000, 1)[0][:, :3]
     idx = sampling.voxel_grid_sampling(xyz, 1234)
     assert idx.shape == (1234,) and idx.unique().numel() == 1234
 
     def no_fps(*args):
         raise AssertionError("exact FPS must not run above fps_max_points")
 
-    monkeypatch.setattr(sampling, "farthest_point_sampling", no_fps)
+    monkeypatch.setattr(kernels, "farthest_point_sampling", no_fps)  # where sample_indices looks it up
     assert sampling.sample_indices(xyz, 100, "auto", fps_max_points=4999).shape == (100,)
     with pytest.raises(AssertionError):
         sampling.sample_indices(xyz, 100, "auto", fps_max_points=5000)
@@ -282,7 +281,7 @@ def one_thread():
 def test_tiny_overfits_one_scene(one_thread):
     model = LightTransportEmbedding(LTEConfig.preset("tiny"))
     torch.manual_seed(0)
-    scene, query = box_room(1500, 512)
+    scene, query = box_room_points(1500, 512)
     target = smooth_target(query)
     opt = torch.optim.Adam(model.parameters(), lr=3e-3)
     losses = []
@@ -300,7 +299,7 @@ def test_tiny_overfits_one_scene(one_thread):
 @pytest.mark.slow
 def test_tiny_encodes_200k_points():
     model = tiny()
-    scene, _ = box_room(200_000, 1)
+    scene, _ = box_room_points(200_000, 1)
     start = time.perf_counter()
     with torch.no_grad():
         encoded = model.encode(scene)

@@ -15,9 +15,9 @@ from torch.fx.experimental.symbolic_shapes import ShapeEnv
 
 from gi_bench.baselines.lte import ops, sampling
 from gi_bench.baselines.lte.grouping import GroupingStage
-from gi_bench.baselines.lte.ptv3 import patch_layout_impl, pool_cells_impl
+from gi_bench.baselines.lte.kernels import neighbour_table_tensors, patch_layout_impl, pool_cells_impl
 from gi_bench.baselines.lte.serialization import encode
-from gi_bench.baselines.lte.sparse_conv import build_neighbour_table, neighbour_table_tensors
+from gi_bench.baselines.lte.sparse_conv import build_neighbour_table
 from gi_bench.baselines.registry import build_model, make_config
 
 SMALL = dict(grouping_k=[8, 8], grouping_channels=[16, 16], enc_channels=[16, 16, 16], enc_heads=[1, 1, 1],

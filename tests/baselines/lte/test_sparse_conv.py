@@ -4,7 +4,8 @@ import pytest
 import torch
 import torch.nn.functional as F
 
-from gi_bench.baselines.lte.sparse_conv import _OFFSETS, SubMConv3d, build_neighbour_table
+from gi_bench.baselines.lte.kernels import _OFFSETS
+from gi_bench.baselines.lte.sparse_conv import SubMConv3d, build_neighbour_table
 
 
 def dense_reference(conv: SubMConv3d, batch, grid, feat, num_clouds, shape):

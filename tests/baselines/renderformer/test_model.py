@@ -14,13 +14,12 @@ import math
 
 import pytest
 import torch
+from helpers.point_clouds import box_room_points, point_light_target, random_inputs
 
 from gi_bench.baselines.common import ModelInputError
 from gi_bench.baselines.registry import build_model
 from gi_bench.baselines.renderformer import MODEL_NAME, RenderFormerBaseline, RenderFormerConfig
 from gi_bench.baselines.renderformer.model import Rotary3D, apply_rotary
-
-from .helpers import box_room, random_inputs
 
 RTOL, ATOL = 1e-5, 1e-6
 
@@ -268,10 +267,11 @@ def one_thread():
 
 
 def test_overfits_one_scene(one_thread):
-    # Tiny preset, N = 256 scene points, M = 256 queries, a smooth made-up target (helpers.box_room); Adam with a
+    # Tiny preset, N = 256 scene points, M = 256 queries, a smooth made-up target (point_light_target); Adam with a
     # cosine schedule and gradient clipping, 100 full-batch steps (~15-20 s on one loaded CPU core). Over model
     # seeds 0-2 the loss fell 80-115x in 120 steps when this was written; 10x is what the test asks.
-    scene, queries, target = box_room(256, 256, seed=0)
+    scene, queries = box_room_points(256, 256, seed=0, albedo="random", light=(12.0, 10.0, 8.0), queries="floor")
+    target = point_light_target(queries)
     model = _model(seed=0).train()
     steps = 100
     opt = torch.optim.Adam(model.parameters(), lr=3e-3)

@@ -1,4 +1,4 @@
-"""Tests of gi_bench.render.exr: bit-exact multi-layer round trip, channel names, atomic writes,
+"""Tests of gi_bench.dataset.exr: bit-exact multi-layer round trip, channel names, atomic writes,
 bad files, foreign EXRs and the PNG preview's fixed tone map."""
 
 from __future__ import annotations
@@ -10,9 +10,9 @@ import OpenEXR
 import pytest
 from PIL import Image
 
+from gi_bench.dataset import exr
+from gi_bench.dataset.exr import read_exr, tone_map, write_exr, write_png_preview
 from gi_bench.errors import UsageError
-from gi_bench.render import exr
-from gi_bench.render.exr import read_exr, tone_map, write_exr, write_png_preview
 
 H, W = 5, 7
 

@@ -1,6 +1,6 @@
 """`generate_dataset`: write a whole dataset folder (scenes, point sets, manifest), resumably.
 
-What it produces is the "Dataset layout" of DESIGN.md (see `gi_bench.dataset.layout`).
+What it produces is the dataset layout of docs/data-format.md (see `gi_bench.dataset.layout`).
 Scene `i` is a pure function of (preset, seed, i): the bytes of its files do not depend on
 the number of scenes, the worker count or the order in which workers finish, so the
 manifest (which holds only content and sha256s) is byte-identical across such runs.
@@ -35,24 +35,17 @@ import dataclasses
 import errno
 import os
 import socket
-import sys
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, TextIO
+from typing import Any
 
 from gi_bench import __version__
-from gi_bench.dataset.executors import EXECUTORS, check_dask_address, make_executor, parent_alive
 from gi_bench.dataset.layout import (
-    GROUND_TRUTH_NAME,
     LOCK_NAME,
     MANIFEST_NAME,
     META_NAME,
-    QUERIES_NAME,
     RUN_LOG_NAME,
-    SCENE_FILES,
-    SCENE_POINTS_NAME,
-    SCENE_USD_NAME,
     SCENES_DIR_NAME,
     DatasetLayout,
     is_scratch_name,
@@ -68,15 +61,7 @@ from gi_bench.dataset.manifest import (
     SceneRun,
     plain,
 )
-from gi_bench.dataset.scene_views import (
-    ViewSettings,
-    summarize_views,
-    view_meta,
-    view_rows,
-    view_timings,
-    write_scene_views,
-)
-from gi_bench.dataset.schema import FORMAT_VERSION, NOT_A_VIEW
+from gi_bench.dataset.schema import FORMAT_VERSION
 from gi_bench.errors import GiBenchError, UsageError
 from gi_bench.files import (
     DirectoryLock,
@@ -88,6 +73,15 @@ from gi_bench.files import (
     new_token,
     sha256_file,
 )
+from gi_bench.pipeline.executors import EXECUTORS, check_dask_address, make_executor, parent_alive
+from gi_bench.pipeline.views import (
+    ViewSettings,
+    summarize_views,
+    view_meta,
+    view_rows,
+    view_timings,
+)
+from gi_bench.progress import Progress, auto_progress
 from gi_bench.render.backend import RENDER_DEVICES, set_render_device
 from gi_bench.timestamps import utc_now
 
@@ -299,8 +293,8 @@ def _views(scene, preset, seed: int, index: int) -> tuple[list, str | None]:
     """
     import numpy as np
 
-    from gi_bench.dataset.scene_views import render_scene_views
     from gi_bench.generators.indoor import scene_rng, scene_seed_sequence
+    from gi_bench.pipeline.views import render_scene_views
     from gi_bench.render.mitsuba_scene import needs_centring, to_mitsuba
     from gi_bench.render.views import place_cameras
 
@@ -324,11 +318,10 @@ def generate_scene_task(config: GenerateConfig, split: str, index: int) -> Scene
     """
     import numpy as np
 
-    from gi_bench.dataset.io import write_ground_truth, write_queries, write_scene_points
     from gi_bench.generators.indoor import generate_scene, scene_rng
     from gi_bench.generators.presets import get_preset
+    from gi_bench.pipeline.scene_folder import SceneContent, SurfaceReferences, write_scene_files
     from gi_bench.points import sample_query_points, sample_scene_points
-    from gi_bench.usd import write_usd
 
     t0 = time.perf_counter()
     started = utc_now()
@@ -366,23 +359,9 @@ def generate_scene_task(config: GenerateConfig, split: str, index: int) -> Scene
 
     tmp = make_temp_dir(layout.scenes_dir, sid)
     try:
-        write_usd(scene, tmp / SCENE_USD_NAME, provenance)
-        write_scene_points(tmp / SCENE_POINTS_NAME, scene_points.values)
-        n_surface = len(query_id)
-        write_queries(tmp / QUERIES_NAME, np.concatenate([queries.values[query_id], rows.values]),
-                      np.concatenate([query_id, rows.query_id]),
-                      view_id=np.concatenate([np.full(n_surface, NOT_A_VIEW, np.int16), rows.view_id]),
-                      px=np.concatenate([np.full(n_surface, NOT_A_VIEW, np.int32), rows.px]),
-                      py=np.concatenate([np.full(n_surface, NOT_A_VIEW, np.int32), rows.py]))
-        names = [name for name in SCENE_FILES if name != META_NAME]
-        if gt is not None:
-            write_ground_truth(tmp / GROUND_TRUTH_NAME, np.concatenate([query_id, rows.query_id]),
-                               np.concatenate([gt.irradiance, rows.irradiance]),
-                               np.concatenate([gt.stderr, rows.stderr]), np.concatenate([gt.spp, rows.spp]))
-            names.append(GROUND_TRUTH_NAME)
-        files = {name: FileRecord(sha256=sha256_file(tmp / name), bytes=(tmp / name).stat().st_size)
-                 for name in names}
-        files.update(write_scene_views(tmp, views))
+        surface_refs = None if gt is None else SurfaceReferences(gt.irradiance, gt.stderr, gt.spp)
+        files = write_scene_files(tmp, SceneContent(scene, provenance, scene_points.values, queries.values[query_id],
+                                                    query_id, views, rows, surface_refs))
         references = None
         if gt is not None:
             references = _reference_meta(gt)
@@ -535,78 +514,6 @@ def inspect_existing(layout: DatasetLayout, identity: dict, plan: list[PlannedSc
         state.differences.append(scene_diffs[0] + (f" and {len(scene_diffs) - 1} more" if len(scene_diffs) > 1
                                                    else ""))
     return state
-
-
-# --- progress ----------------------------------------------------------------------------------
-
-
-class Progress:
-    """Receives progress events; the default does nothing."""
-
-    def start(self, total: int, skipped: list[str]) -> None: ...
-
-    def scene_done(self, sid: str, status: str, wall_s: float, done: int, total: int) -> None: ...
-
-    def finish(self, report: GenerateReport) -> None: ...
-
-    def close(self) -> None: ...
-
-
-class LogProgress(Progress):
-    """Plain lines: one per scene, then a summary (for logs and pipes)."""
-
-    def __init__(self, stream: TextIO | None = None) -> None:
-        self.stream = stream
-
-    def _line(self, text: str) -> None:
-        stream = self.stream or sys.stderr
-        print(f"gi-bench: {text}", file=stream, flush=True)
-
-    def start(self, total, skipped):
-        for k, sid in enumerate(skipped, 1):
-            self._line(f"[{k}/{total}] {sid} already complete, skipped")
-
-    def scene_done(self, sid, status, wall_s, done, total):
-        self._line(f"[{done}/{total}] {sid} {status} in {wall_s:.2f} s")
-
-    def finish(self, report):
-        self._line(report.summary_line())
-
-
-class TqdmProgress(Progress):
-    """A tqdm bar on stderr (for terminals), then the summary line."""
-
-    def __init__(self) -> None:
-        self.bar = None
-
-    def start(self, total, skipped):
-        from tqdm import tqdm
-
-        self.bar = tqdm(total=total, initial=len(skipped), unit="scene", file=sys.stderr,
-                        desc="gi-bench generate", dynamic_ncols=True)
-
-    def scene_done(self, sid, status, wall_s, done, total):
-        if self.bar is not None:
-            self.bar.set_postfix_str(sid, refresh=False)
-            self.bar.update(1)
-
-    def finish(self, report):
-        self.close()
-        print(f"gi-bench: {report.summary_line()}", file=sys.stderr, flush=True)
-
-    def close(self):
-        if self.bar is not None:
-            self.bar.close()
-            self.bar = None
-
-
-def auto_progress() -> Progress:
-    """A tqdm bar when stderr is a terminal, plain log lines otherwise."""
-    try:
-        tty = sys.stderr.isatty()
-    except (AttributeError, ValueError):
-        tty = False
-    return TqdmProgress() if tty else LogProgress()
 
 
 # --- report ------------------------------------------------------------------------------------
@@ -895,12 +802,8 @@ def generate_dataset(config: GenerateConfig, progress: Progress | None = None) -
 __all__ = [
     "GenerateConfig",
     "GenerateReport",
-    "LogProgress",
-    "Progress",
     "SceneResult",
     "SceneRow",
-    "TqdmProgress",
-    "auto_progress",
     "generate_dataset",
     "generate_scene_task",
     "inspect_existing",

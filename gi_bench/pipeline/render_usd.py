@@ -1,7 +1,7 @@
 """`render_usd`: any USD scene -> one gi-bench scene folder with Mitsuba ground truth.
 
 What it produces (``gi-bench render SCENE.usd --out DIR``) is one scene folder of the
-"Dataset layout" of DESIGN.md, written straight into DIR:
+dataset layout (docs/data-format.md, `gi_bench.dataset.layout`), written straight into DIR:
 
 ``scene.usdc``
     The scene as gi-bench read it (`gi_bench.usd.read_usd`: canonical frame, Z up, metres,
@@ -93,7 +93,7 @@ from gi_bench.dataset.layout import (
     is_view_id,
 )
 from gi_bench.dataset.manifest import FileRecord, PointStats, canonical_json, plain
-from gi_bench.dataset.schema import FORMAT_VERSION, NOT_A_VIEW
+from gi_bench.dataset.schema import FORMAT_VERSION
 from gi_bench.errors import UsageError
 from gi_bench.files import (
     atomic_write_text,
@@ -443,7 +443,7 @@ class RenderedSceneMeta:
     conversion_warnings: list[str]
     files: dict[str, FileRecord]  # every file but meta.json and run.json
     kind: str = META_KIND
-    views: list[dict] = field(default_factory=list)  # `gi_bench.dataset.scene_views.view_meta` per view
+    views: list[dict] = field(default_factory=list)  # `gi_bench.pipeline.views.view_meta` per view
 
     def to_json(self) -> str:
         return canonical_json(plain(dataclasses.asdict(self)))
@@ -573,30 +573,58 @@ def _sampling_error(config: RenderConfig, what: str, exc: ValueError) -> UsageEr
     return UsageError(f"cannot sample {what} on {str(config.scene)!r}: {exc}")
 
 
-def render_usd(config: RenderConfig, warn: Callable[[str], None] | None = None) -> RenderReport:
-    """Render the scene folder `config` describes (module docstring). Reader and conversion
-    warnings go to `warn` (default: one ``gi-bench: warning:`` line each on stderr) as they
-    occur. Raises `UsageError` for bad arguments, a bad queries file, an unreadable USD, a
-    scene without emitters (unless ``allow_dark``) or an existing folder; nothing is written
-    then."""
-    from gi_bench.dataset.io import write_ground_truth, write_queries, write_scene_points
-    from gi_bench.dataset.scene_views import view_meta, view_rows, view_timings, write_scene_views
-    from gi_bench.points import sample_query_points, sample_scene_points
-    from gi_bench.render.ground_truth import ReferenceSettings, query_ground_truth
-    from gi_bench.render.mitsuba_scene import ConversionWarning, needs_centring, to_mitsuba
-    from gi_bench.scene import LIGHT_KINDS
-    from gi_bench.usd import UsdReadWarning, read_usd, write_usd
+class _Stages:
+    """Wall seconds per named stage of one run (for run.json)."""
 
-    warn = warn or _stderr_warning
-    started = utc_now()
-    t0 = time.perf_counter()
-    timing: dict[str, float] = {}
+    def __init__(self) -> None:
+        self.t0 = self.last = time.perf_counter()
+        self.timing: dict[str, float] = {}
 
-    def lap(name: str, since: float) -> float:
+    def lap(self, name: str) -> None:
         now = time.perf_counter()
-        timing[name] = round(now - since, 4)
-        return now
+        self.timing[name] = round(now - self.last, 4)
+        self.last = now
 
+    def wall(self) -> float:
+        return time.perf_counter() - self.t0
+
+
+@dataclass
+class _Inputs:
+    """The scene as read and converted, with what the reader and the conversion warned about."""
+
+    scene: Any  # gi_bench.scene.Scene
+    converted: Any  # gi_bench.render.mitsuba_scene.MitsubaScene
+    source_sha: str
+    reader_warnings: list[str]
+    conversion_warnings: list[str]
+
+
+@dataclass
+class _Queries:
+    """The query points before the probe check (sampled or from the file) and the surfaces under them."""
+
+    values: np.ndarray  # [M, 9] float32
+    query_id: np.ndarray  # [M] uint32
+    sampled: Any  # gi_bench.points.PointSet when sampled, else None
+    surfaces: SurfaceLookup
+
+
+@dataclass
+class _References:
+    """Ground truth of the surface queries that passed the probe check (`kept` indexes `_Queries`)."""
+
+    kept: np.ndarray  # [K] int64
+    irradiance: np.ndarray  # [K, 3]
+    stderr: np.ndarray  # [K, 3]
+    spp: np.ndarray  # [K]
+    dropped: dict[str, int]  # per reason
+    rendered: int  # queries handed to the estimator (the non-glossy ones)
+    stats: dict  # the estimator's statistics (timing and backend included)
+
+
+def _check_inputs(config: RenderConfig) -> QueryFile | None:
+    """Every check that can fail before the scene is read: settings, --out, the queries file, the device."""
     problems = config.validate()
     if problems:
         raise UsageError(" / ".join(problems))
@@ -604,7 +632,13 @@ def render_usd(config: RenderConfig, warn: Callable[[str], None] | None = None) 
     qfile = read_query_file(config.queries_file) if config.queries_file is not None else None
     set_render_device(config.render_device)
     load_mitsuba()  # a missing device or libLLVM fails here, before anything is written
-    t = lap("check_s", t0)
+    return qfile
+
+
+def _read_and_convert(config: RenderConfig, warn: Callable[[str], None], stages: _Stages) -> _Inputs:
+    """Read the USD stage into a `Scene` and convert it to Mitsuba, passing on every warning."""
+    from gi_bench.render.mitsuba_scene import ConversionWarning, needs_centring, to_mitsuba
+    from gi_bench.usd import UsdReadWarning, read_usd
 
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", UsdReadWarning)  # reported from the scene's metadata below
@@ -613,7 +647,7 @@ def render_usd(config: RenderConfig, warn: Callable[[str], None] | None = None) 
     for w in reader_warnings:
         warn(w)
     source_sha = sha256_file(config.scene)
-    t = lap("read_s", t)
+    stages.lap("read_s")
 
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", ConversionWarning)  # listed in stats["warnings"]
@@ -624,11 +658,24 @@ def render_usd(config: RenderConfig, warn: Callable[[str], None] | None = None) 
     conversion_warnings = [str(w) for w in converted.stats.get("warnings", [])]
     for w in conversion_warnings:
         warn(f"mitsuba conversion: {w}")
+    return _Inputs(scene, converted, source_sha, reader_warnings, conversion_warnings)
+
+
+def _scene_points(config: RenderConfig, scene):
+    from gi_bench.points import sample_scene_points
 
     try:
-        scene_points = sample_scene_points(scene, config.scene_points, purpose_rng(config.seed, PURPOSE_SCENE_POINTS))
+        return sample_scene_points(scene, config.scene_points, purpose_rng(config.seed, PURPOSE_SCENE_POINTS))
     except ValueError as exc:
         raise _sampling_error(config, "scene points", exc) from None
+
+
+def _queries(config: RenderConfig, inputs: _Inputs, qfile: QueryFile | None) -> _Queries:
+    """Sample the query points on the Lambertian meshes (or take the file's) and look up the surfaces under
+    them; a file without albedo columns takes the scene's."""
+    from gi_bench.points import sample_query_points
+
+    scene = inputs.scene
     sampled = None
     if qfile is None:
         lambertian = [m for m in scene.meshes
@@ -647,11 +694,19 @@ def render_usd(config: RenderConfig, warn: Callable[[str], None] | None = None) 
     else:
         values = qfile.values.copy()
         query_id = qfile.query_id
-    surfaces = lookup_surfaces(converted, scene, values[:, 0:3], values[:, 3:6])
+    surfaces = lookup_surfaces(inputs.converted, scene, values[:, 0:3], values[:, 3:6])
     if qfile is not None and not qfile.has_albedo:
         values[:, 6:9] = surfaces.albedo
-    t = lap("points_s", t)
+    return _Queries(values, query_id, sampled, surfaces)
 
+
+def _surface_references(config: RenderConfig, scene, queries: _Queries, from_file: bool) -> _References:
+    """Render the references of the non-glossy queries; drop what the probe check rejects (counted per
+    reason). Refuses a run where no query is left."""
+    from gi_bench.render.ground_truth import ReferenceSettings, query_ground_truth
+    from gi_bench.render.mitsuba_scene import ConversionWarning
+
+    values, surfaces = queries.values, queries.surfaces
     # Queries on glossy surfaces cannot be rendered by the probe estimator: drop them first.
     render_mask = ~surfaces.glossy
     settings = ReferenceSettings(target_rel_error=float(config.target_rel_error), min_spp=int(config.min_spp),
@@ -677,19 +732,23 @@ def render_usd(config: RenderConfig, warn: Callable[[str], None] | None = None) 
     if len(kept) == 0:
         reasons = ", ".join(f"{v} {k}" for k, v in sorted(dropped.items()) if v)
         hint = ("check that the positions are in gi-bench's canonical frame (Z up, metres, as `gi-bench inspect` "
-                "reports the bounds) and lie on surfaces" if qfile is not None else "check the scene's geometry")
+                "reports the bounds) and lie on surfaces" if from_file else "check the scene's geometry")
         raise UsageError(f"none of the {len(values)} query points of {str(config.scene)!r} passed the probe check "
                          f"(dropped: {reasons}); {hint}")
-    t = lap("references_s", t)
+    return _References(kept, irradiance, stderr, spp, dropped, int(render_mask.sum()), gt.stats)
 
-    # views: the same estimator settings, seeds of their own; rows follow the sampled queries
+
+def _views(config: RenderConfig, inputs: _Inputs, query_id: np.ndarray):
+    """Place the cameras and render the views at the references' settings, with seeds of their own; their
+    raster rows follow the surface queries' ids. Returns (view results, `ViewRows`)."""
+    from gi_bench.pipeline.views import ViewSettings, render_scene_views, view_rows
+    from gi_bench.render.views import place_cameras
+
     views: list = []
     if config.views > 0:
-        from gi_bench.dataset.scene_views import ViewSettings, render_scene_views
-        from gi_bench.render.views import place_cameras
-
         try:
-            cameras = place_cameras(scene, int(config.views), purpose_rng(config.seed, PURPOSE_CAMERAS), converted)
+            cameras = place_cameras(inputs.scene, int(config.views), purpose_rng(config.seed, PURPOSE_CAMERAS),
+                                    inputs.converted)
         except ValueError as exc:
             raise UsageError(f"cannot place {config.views} camera(s) in {str(config.scene)!r}: {exc}; "
                              "pass --views 0 to render no views") from None
@@ -698,32 +757,48 @@ def render_usd(config: RenderConfig, warn: Callable[[str], None] | None = None) 
         view_config = ViewSettings(views=int(config.views), width=int(config.width), height=int(config.height),
                                    pt_spp=int(config.pt_spp), target_rel_error=float(config.target_rel_error),
                                    min_spp=int(config.min_spp), max_spp=int(config.max_spp))
-        views = render_scene_views(converted, cameras, view_config, view_seeds)
+        views = render_scene_views(inputs.converted, cameras, view_config, view_seeds)
     try:
         rows = view_rows(views, first_query_id=int(query_id.max()) + 1 if len(query_id) else 0)
     except ValueError as exc:
         raise UsageError(f"no room for the views' query ids: {exc}; pass --views 0 or use smaller query_id "
                          "values in the queries file") from None
-    t = lap("views_s", t)
+    return views, rows
 
-    stats = {k: v for k, v in gt.stats.items() if k not in ("timing", "backend")}
-    backend = gt.stats.get("backend", {})
+
+def _reference_stats(queries: _Queries, refs: _References) -> dict:
+    """meta.json's ``references``: the estimator's statistics, the renderer, the counts and drops."""
+    stats = {k: v for k, v in refs.stats.items() if k not in ("timing", "backend")}
+    backend = refs.stats.get("backend", {})
     stats["renderer"] = {k: backend.get(k) for k in ("variant", "mitsuba_version", "drjit_version", "device")}
-    stats["queries_in"] = int(len(values))
-    stats["queries_rendered"] = int(render_mask.sum())
-    stats["queries_kept"] = int(len(kept))
-    stats["dropped"] = dict(sorted(dropped.items()))
+    stats["queries_in"] = int(len(queries.values))
+    stats["queries_rendered"] = refs.rendered
+    stats["queries_kept"] = int(len(refs.kept))
+    stats["dropped"] = dict(sorted(refs.dropped.items()))
+    return stats
 
-    if sampled is not None:
-        source = np.asarray(sampled.source)
-        queries_meta = {"source": "sampled", "count": int(len(values)), "kept": int(len(kept)),
-                        "drawn": int(sampled.drawn), "rejected": int(sampled.rejected),
-                        "on_meshes": int((source >= 0).sum()), "on_lights": int((source < 0).sum()),
-                        "surfaces": "lambertian meshes"}
-    else:
-        queries_meta = {"source": "file", "count": int(len(values)), "kept": int(len(kept)),
-                        "path": str(qfile.path.absolute()), "sha256": qfile.sha256,
-                        "albedo": "file" if qfile.has_albedo else "scene", "normalized_normals": qfile.normalized}
+
+def _queries_meta(queries: _Queries, refs: _References, qfile: QueryFile | None) -> dict:
+    """meta.json's ``queries``: where the query points came from and how many were kept."""
+    n, kept = int(len(queries.values)), int(len(refs.kept))
+    if qfile is None:
+        source = np.asarray(queries.sampled.source)
+        return {"source": "sampled", "count": n, "kept": kept,
+                "drawn": int(queries.sampled.drawn), "rejected": int(queries.sampled.rejected),
+                "on_meshes": int((source >= 0).sum()), "on_lights": int((source < 0).sum()),
+                "surfaces": "lambertian meshes"}
+    return {"source": "file", "count": n, "kept": kept,
+            "path": str(qfile.path.absolute()), "sha256": qfile.sha256,
+            "albedo": "file" if qfile.has_albedo else "scene", "normalized_normals": qfile.normalized}
+
+
+def _scene_meta(config: RenderConfig, inputs: _Inputs, scene_points, queries_meta: dict, stats: dict,
+                files: dict[str, FileRecord], views: list, rows) -> RenderedSceneMeta:
+    """The folder's meta.json (content statistics only)."""
+    from gi_bench.pipeline.views import view_meta
+    from gi_bench.scene import LIGHT_KINDS
+
+    scene = inputs.scene
     sp_source = np.asarray(scene_points.source)
     sp_stats = PointStats(count=len(scene_points), drawn=int(scene_points.drawn), rejected=int(scene_points.rejected),
                           on_meshes=int((sp_source >= 0).sum()), on_lights=int((sp_source < 0).sum()))
@@ -732,17 +807,35 @@ def render_usd(config: RenderConfig, warn: Callable[[str], None] | None = None) 
         lights[light.kind] += 1
     lo, hi = scene.bounds()
     emissive = sum(1 for m in scene.meshes if m.material in scene.materials and scene.materials[m.material].is_emissive)
+    return RenderedSceneMeta(
+        gi_bench_version=__version__, format_version=FORMAT_VERSION,
+        source={"path": str(config.scene.absolute()), "sha256": inputs.source_sha},
+        settings=config.settings(), triangles=int(scene.num_triangles), meshes=len(scene.meshes),
+        materials=len(scene.materials), lights=lights, emissive_meshes=int(emissive),
+        any_glossy=bool(scene.any_glossy), bounds={"min": [float(v) for v in lo], "max": [float(v) for v in hi]},
+        scene_points=sp_stats, queries=queries_meta, references=plain(stats), reader_warnings=inputs.reader_warnings,
+        conversion_warnings=inputs.conversion_warnings, files=files, views=view_meta(views, rows),
+    )
+
+
+def _provenance(config: RenderConfig, inputs: _Inputs, qfile: QueryFile | None) -> dict:
+    """What the written USD layer records about where it came from."""
     provenance = {
         "kind": "gi-bench render",
         "gi_bench_version": __version__,
         "format_version": FORMAT_VERSION,
         "source_path": str(config.scene.absolute()),
-        "source_sha256": source_sha,
+        "source_sha256": inputs.source_sha,
         "settings": config.settings(),
     }
     if qfile is not None:
         provenance["queries_sha256"] = qfile.sha256
+    return provenance
 
+
+def _write_folder(config: RenderConfig, write: Callable[[Path], None]) -> None:
+    """Call `write(tmp)` on a scratch folder beside --out and commit it as --out; on any failure the
+    scratch is removed and --out is as before."""
     out = config.out
     try:
         out.absolute().parent.mkdir(parents=True, exist_ok=True)
@@ -751,38 +844,7 @@ def render_usd(config: RenderConfig, warn: Callable[[str], None] | None = None) 
                          "choose a writable location") from None
     tmp = make_temp_dir(out.absolute().parent, out.absolute().name)
     try:
-        write_usd(scene, tmp / SCENE_USD_NAME, provenance)
-        write_scene_points(tmp / SCENE_POINTS_NAME, scene_points.values)
-        n = len(kept)
-        write_queries(tmp / QUERIES_NAME, np.concatenate([values[kept], rows.values]),
-                      np.concatenate([query_id[kept], rows.query_id]),
-                      view_id=np.concatenate([np.full(n, NOT_A_VIEW, np.int16), rows.view_id]),
-                      px=np.concatenate([np.full(n, NOT_A_VIEW, np.int32), rows.px]),
-                      py=np.concatenate([np.full(n, NOT_A_VIEW, np.int32), rows.py]))
-        write_ground_truth(tmp / GROUND_TRUTH_NAME, np.concatenate([query_id[kept], rows.query_id]),
-                           np.concatenate([irradiance, rows.irradiance]), np.concatenate([stderr, rows.stderr]),
-                           np.concatenate([spp, rows.spp]))
-        files = {name: FileRecord(sha256=sha256_file(tmp / name), bytes=(tmp / name).stat().st_size)
-                 for name in (SCENE_USD_NAME, SCENE_POINTS_NAME, QUERIES_NAME, GROUND_TRUTH_NAME)}
-        files.update(write_scene_views(tmp, views))
-        meta = RenderedSceneMeta(
-            gi_bench_version=__version__, format_version=FORMAT_VERSION,
-            source={"path": str(config.scene.absolute()), "sha256": source_sha},
-            settings=config.settings(), triangles=int(scene.num_triangles), meshes=len(scene.meshes),
-            materials=len(scene.materials), lights=lights, emissive_meshes=int(emissive),
-            any_glossy=bool(scene.any_glossy), bounds={"min": [float(v) for v in lo], "max": [float(v) for v in hi]},
-            scene_points=sp_stats, queries=queries_meta, references=plain(stats), reader_warnings=reader_warnings,
-            conversion_warnings=conversion_warnings, files=files, views=view_meta(views, rows),
-        )
-        (tmp / META_NAME).write_text(meta.to_json(), encoding="utf-8")
-        lap("write_s", t)
-        wall = time.perf_counter() - t0
-        run = {
-            "kind": RUN_KIND, "gi_bench_version": __version__, "started_utc": started, "finished_utc": utc_now(),
-            "host": socket.gethostname(), "pid": os.getpid(), "wall_s": round(wall, 4), "stages": timing,
-            "references": gt.stats.get("timing"), "views": view_timings(views), "renderer": backend,
-        }
-        atomic_write_text(tmp / RUN_LOG_NAME, canonical_json(plain(run)))
+        write(tmp)
         _commit(tmp, out)
     except OSError as exc:
         discard(tmp)
@@ -791,11 +853,54 @@ def render_usd(config: RenderConfig, warn: Callable[[str], None] | None = None) 
     except BaseException:
         discard(tmp)
         raise
-    return RenderReport(out=out, scene_points=len(scene_points), queries_in=int(len(values)),
-                        queries_kept=int(len(kept)), dropped=dict(sorted(dropped.items())),
+
+
+def render_usd(config: RenderConfig, warn: Callable[[str], None] | None = None) -> RenderReport:
+    """Render the scene folder `config` describes (module docstring). Reader and conversion
+    warnings go to `warn` (default: one ``gi-bench: warning:`` line each on stderr) as they
+    occur. Raises `UsageError` for bad arguments, a bad queries file, an unreadable USD, a
+    scene without emitters (unless ``allow_dark``) or an existing folder; nothing is written
+    then."""
+    from gi_bench.pipeline.scene_folder import SceneContent, SurfaceReferences, write_scene_files
+    from gi_bench.pipeline.views import view_timings
+
+    warn = warn or _stderr_warning
+    started = utc_now()
+    stages = _Stages()
+    qfile = _check_inputs(config)
+    stages.lap("check_s")
+    inputs = _read_and_convert(config, warn, stages)
+    scene_points = _scene_points(config, inputs.scene)
+    queries = _queries(config, inputs, qfile)
+    stages.lap("points_s")
+    refs = _surface_references(config, inputs.scene, queries, from_file=qfile is not None)
+    stages.lap("references_s")
+    views, rows = _views(config, inputs, queries.query_id)  # view ids follow every query id, kept or not
+    stages.lap("views_s")
+    stats = _reference_stats(queries, refs)
+
+    def write(tmp: Path) -> None:
+        content = SceneContent(inputs.scene, _provenance(config, inputs, qfile), scene_points.values,
+                               queries.values[refs.kept], queries.query_id[refs.kept], views, rows,
+                               SurfaceReferences(refs.irradiance, refs.stderr, refs.spp))
+        files = write_scene_files(tmp, content)
+        meta = _scene_meta(config, inputs, scene_points, _queries_meta(queries, refs, qfile), stats, files, views, rows)
+        (tmp / META_NAME).write_text(meta.to_json(), encoding="utf-8")
+        stages.lap("write_s")
+        run = {
+            "kind": RUN_KIND, "gi_bench_version": __version__, "started_utc": started, "finished_utc": utc_now(),
+            "host": socket.gethostname(), "pid": os.getpid(), "wall_s": round(stages.wall(), 4),
+            "stages": stages.timing, "references": refs.stats.get("timing"), "views": view_timings(views),
+            "renderer": refs.stats.get("backend", {}),
+        }
+        atomic_write_text(tmp / RUN_LOG_NAME, canonical_json(plain(run)))
+
+    _write_folder(config, write)
+    return RenderReport(out=config.out, scene_points=len(scene_points), queries_in=int(len(queries.values)),
+                        queries_kept=int(len(refs.kept)), dropped=dict(sorted(refs.dropped.items())),
                         spp_median=float(stats.get("spp_median", 0.0)),
                         rel_error_p95=float(stats.get("rel_error_p95", 0.0)),
-                        warnings=reader_warnings, wall_s=time.perf_counter() - t0, views=len(views),
+                        warnings=inputs.reader_warnings, wall_s=stages.wall(), views=len(views),
                         view_queries=int(len(rows.query_id)), pt_s=float(sum(r.pt_seconds for r in views)))
 
 

@@ -20,11 +20,12 @@ import pytest
 
 distributed = pytest.importorskip("distributed")
 
-from gi_bench.dataset.executors import THREAD_ENV_VARS, DaskExecutor, check_dask_address  # noqa: E402
+from helpers.cli import GI, gi  # noqa: E402
+from helpers.datasets import expected_scene_files, scene_file_names, scene_hashes, scratch  # noqa: E402
+
 from gi_bench.dataset.layout import DatasetLayout  # noqa: E402
 from gi_bench.dataset.manifest import RunLog  # noqa: E402
-
-from .helpers import GI, expected_scene_files, gi, scene_file_names, scene_hashes, scratch  # noqa: E402
+from gi_bench.pipeline.executors import THREAD_ENV_VARS, DaskExecutor, check_dask_address  # noqa: E402
 
 N = 6  # tiny: train 0..3, val 1000000, test 1100000
 FAST_CONNECT = {**os.environ, "DASK_DISTRIBUTED__COMM__TIMEOUTS__CONNECT": "3s"}
@@ -176,8 +177,8 @@ def test_worker_killed_mid_scene_loses_and_duplicates_nothing(tmp_path, cluster,
 
 def test_a_second_commit_of_a_scene_keeps_the_first(tmp_path):
     """A retried task whose first attempt did commit (the worker died before reporting)."""
-    from gi_bench.dataset.generate import GenerateConfig, generate_scene_task
     from gi_bench.errors import GiBenchError
+    from gi_bench.pipeline.generate import GenerateConfig, generate_scene_task
 
     config = GenerateConfig(tmp_path / "data", num_scenes=1)
     layout = DatasetLayout(config.out)

@@ -4,110 +4,25 @@ from __future__ import annotations
 
 import json
 import subprocess
-import sys
 from pathlib import Path
 
 import numpy as np
 import pyarrow as pa
 import pyarrow.parquet as pq
 import pytest
+from helpers.cli import GI, RENDER_FAST
+from helpers.scenes import ROOM, WALL_ALBEDO, write_box_room
 
 from gi_bench.cli import main
 from gi_bench.dataset.io import read_ground_truth, read_queries, read_scene_points
 from gi_bench.dataset.schema import GROUND_TRUTH_COLUMNS, NOT_A_VIEW, QUERY_FILE_COLUMNS, SCENE_POINT_COLUMNS
 from gi_bench.errors import UsageError
-from gi_bench.render.render_usd import RenderConfig, RenderedSceneMeta, read_query_file
+from gi_bench.pipeline.render_usd import RenderConfig, RenderedSceneMeta, read_query_file
 
-SCRIPT = Path(sys.executable).with_name("gi-bench")
-GI = [str(SCRIPT)] if SCRIPT.exists() else [sys.executable, "-m", "gi_bench.cli"]
 FILES = {"scene.usdc", "scene_points.parquet", "queries.parquet", "ground_truth.parquet", "meta.json", "run.json"}
-FAST = ["--max-spp", "64", "--scene-points", "500", "--views", "0"]
 ONE_VIEW = ["--views", "1", "--resolution", "32x24", "--pt-spp", "4"]
 
-# The box room of the frame test, in gi-bench's frame (Z up, metres).
-ROOM = (4.0, 3.0, 2.5)
-WALL_ALBEDO = (0.7, 0.6, 0.5)
-LIGHT_AT = (2.0, 1.5, 2.4)
-
-
-# --- a box room authored by hand ---------------------------------------------------------------
-
-
-def _room_quads() -> list[tuple[str, list[tuple[float, float, float]]]]:
-    """The six inward-facing walls (Z up, metres); counter-clockwise seen from inside."""
-    x, y, h = ROOM
-    return [
-        ("floor", [(0, 0, 0), (x, 0, 0), (x, y, 0), (0, y, 0)]),
-        ("ceiling", [(0, 0, h), (0, y, h), (x, y, h), (x, 0, h)]),
-        ("wall_south", [(0, 0, 0), (0, 0, h), (x, 0, h), (x, 0, 0)]),
-        ("wall_north", [(0, y, 0), (x, y, 0), (x, y, h), (0, y, h)]),
-        ("wall_west", [(0, 0, 0), (0, y, 0), (0, y, h), (0, 0, h)]),
-        ("wall_east", [(x, 0, 0), (x, 0, h), (x, y, h), (x, y, 0)]),
-    ]
-
-
-def write_box_room(path: Path, y_up_cm: bool = False, light: bool = True, glossy_floor: bool = False,
-                   unbound_patch: bool = False) -> Path:
-    """A closed box room with a RectLight under its ceiling, written with pxr directly.
-
-    y_up_cm: author it Y up in centimetres (every coordinate ×100, Z-up (X, Y, Z) stored as
-    (X, Z, −Y), the light turned by −90° about X so that its −Z still points down), which
-    gi-bench must read back as the very same scene.
-    """
-    from pxr import Gf, Sdf, Usd, UsdGeom, UsdLux, UsdShade
-
-    scale = 100.0 if y_up_cm else 1.0
-
-    def frame(p):
-        X, Y, Z = p
-        return Gf.Vec3f(*(scale * c for c in ((X, Z, -Y) if y_up_cm else (X, Y, Z))))
-
-    stage = Usd.Stage.CreateNew(str(path))
-    UsdGeom.SetStageUpAxis(stage, UsdGeom.Tokens.y if y_up_cm else UsdGeom.Tokens.z)
-    UsdGeom.SetStageMetersPerUnit(stage, 0.01 if y_up_cm else 1.0)
-    stage.SetDefaultPrim(UsdGeom.Xform.Define(stage, "/Room").GetPrim())
-
-    def material(name: str, lambertian: bool) -> UsdShade.Material:
-        mat = UsdShade.Material.Define(stage, f"/Room/Looks/{name}")
-        shader = UsdShade.Shader.Define(stage, f"/Room/Looks/{name}/Surface")
-        shader.CreateIdAttr("UsdPreviewSurface")
-        shader.CreateInput("diffuseColor", Sdf.ValueTypeNames.Color3f).Set(Gf.Vec3f(*WALL_ALBEDO))
-        if lambertian:  # UsdPreviewSurface's Lambertian pattern
-            shader.CreateInput("useSpecularWorkflow", Sdf.ValueTypeNames.Int).Set(1)
-            shader.CreateInput("specularColor", Sdf.ValueTypeNames.Color3f).Set(Gf.Vec3f(0, 0, 0))
-            shader.CreateInput("roughness", Sdf.ValueTypeNames.Float).Set(1.0)
-        mat.CreateSurfaceOutput().ConnectToSource(shader.ConnectableAPI(), "surface")
-        return mat
-
-    walls = material("walls", lambertian=True)
-    shiny = material("shiny", lambertian=False) if glossy_floor else walls
-    quads = _room_quads()
-    groups = [("shell", quads[1:], walls), ("floor", quads[:1], shiny)]
-    for name, faces, mat in groups:
-        mesh = UsdGeom.Mesh.Define(stage, f"/Room/Geometry/{name}")
-        mesh.CreatePointsAttr([frame(p) for _, quad in faces for p in quad])
-        mesh.CreateFaceVertexCountsAttr([4] * len(faces))
-        mesh.CreateFaceVertexIndicesAttr(list(range(4 * len(faces))))
-        mesh.CreateSubdivisionSchemeAttr(UsdGeom.Tokens.none)
-        UsdShade.MaterialBindingAPI.Apply(mesh.GetPrim()).Bind(mat)
-    if unbound_patch:  # a small floating quad without material: the reader warns about it
-        patch = UsdGeom.Mesh.Define(stage, "/Room/Geometry/patch")
-        patch.CreatePointsAttr([frame(p) for p in [(1, 1, 1), (1.2, 1, 1), (1.2, 1.2, 1), (1, 1.2, 1)]])
-        patch.CreateFaceVertexCountsAttr([4])
-        patch.CreateFaceVertexIndicesAttr([0, 1, 2, 3])
-        patch.CreateSubdivisionSchemeAttr(UsdGeom.Tokens.none)
-    if light:
-        rect = UsdLux.RectLight.Define(stage, "/Room/Lights/panel")
-        rect.CreateWidthAttr(1.0 * scale)
-        rect.CreateHeightAttr(0.5 * scale)
-        rect.CreateIntensityAttr(20.0)
-        rect.CreateNormalizeAttr(False)
-        xf = UsdGeom.Xformable(rect.GetPrim())
-        xf.AddTranslateOp().Set(Gf.Vec3d(*frame(LIGHT_AT)))
-        if y_up_cm:
-            xf.AddRotateXOp().Set(-90.0)
-    stage.GetRootLayer().Save()
-    return path
+# The box room of the frame test (ROOM, WALL_ALBEDO, write_box_room): tests/helpers/scenes.py.
 
 
 # Physical points in the room (Z up, metres) with their normals, on every wall.
@@ -163,7 +78,7 @@ def _fails(capsys, argv: list[str]) -> str:
 
 def test_render_generated_scene_writes_a_consistent_folder(tiny_usd, tmp_path):
     out = tmp_path / "out"
-    proc = subprocess.run([*GI, "render", str(tiny_usd), "--out", str(out), "--num-queries", "2000", *FAST[:-2],
+    proc = subprocess.run([*GI, "render", str(tiny_usd), "--out", str(out), "--num-queries", "2000", *RENDER_FAST[:-2],
                            *ONE_VIEW], capture_output=True, text=True, timeout=600)
     assert proc.returncode == 0, proc.stderr
     assert "rendered" in proc.stdout and "1 view(s)" in proc.stdout and "Traceback" not in proc.stderr
@@ -268,7 +183,7 @@ def test_queries_without_albedo_take_it_from_the_scene_and_keep_ids(room_usd, tm
     ids = np.arange(100, 100 + len(rows), dtype=np.uint32)[::-1].copy()
     f = write_queries_file(tmp_path / "q.parquet", rows, query_id=pa.array(ids))
     out = tmp_path / "out"
-    assert main(["render", str(room_usd), "--out", str(out), "--queries", str(f), *FAST]) == 0
+    assert main(["render", str(room_usd), "--out", str(out), "--queries", str(f), *RENDER_FAST]) == 0
     qid, values = read_queries(out / "queries.parquet")
     assert list(qid) == list(ids[:-1])
     np.testing.assert_allclose(values[:, 6:9], np.tile(WALL_ALBEDO, (len(qid), 1)), atol=1e-6)
@@ -284,7 +199,7 @@ def test_queries_without_albedo_take_it_from_the_scene_and_keep_ids(room_usd, tm
               for c, v in zip(("albedo_r", "albedo_g", "albedo_b"), (0.1, 0.2, 0.3), strict=True)}
     f2 = write_queries_file(tmp_path / "q2.parquet", **albedo)
     out2 = tmp_path / "out2"
-    assert main(["render", str(room_usd), "--out", str(out2), "--queries", str(f2), *FAST]) == 0
+    assert main(["render", str(room_usd), "--out", str(out2), "--queries", str(f2), *RENDER_FAST]) == 0
     _, values2 = read_queries(out2 / "queries.parquet")
     np.testing.assert_allclose(values2[:, 6:9], np.tile((0.1, 0.2, 0.3), (len(values2), 1)), atol=1e-7)
 
@@ -359,10 +274,10 @@ def test_num_queries_and_queries_exclude_each_other(room_usd, tmp_path, capsys):
 def test_dark_scene_needs_allow_dark_and_then_renders_zeros(tmp_path, capsys):
     dark = write_box_room(tmp_path / "dark.usda", light=False)
     out = tmp_path / "out"
-    line = _fails(capsys, ["render", str(dark), "--out", str(out), "--num-queries", "200", *FAST])
+    line = _fails(capsys, ["render", str(dark), "--out", str(out), "--num-queries", "200", *RENDER_FAST])
     assert "no emitters" in line and "--allow-dark" in line
     assert not out.exists()
-    assert main(["render", str(dark), "--out", str(out), "--num-queries", "200", *FAST, "--allow-dark"]) == 0
+    assert main(["render", str(dark), "--out", str(out), "--num-queries", "200", *RENDER_FAST, "--allow-dark"]) == 0
     gt = read_ground_truth(out / "ground_truth.parquet")
     assert len(gt["query_id"]) > 150
     assert (gt["irradiance"] == 0).all() and (gt["stderr"] == 0).all()
@@ -380,19 +295,19 @@ def test_missing_and_corrupt_usd_fail_in_one_line(tmp_path, capsys):
 def test_glossy_surfaces_get_no_queries(tmp_path, capsys):
     usd = write_box_room(tmp_path / "glossy.usda", glossy_floor=True)
     out = tmp_path / "sampled"
-    assert main(["render", str(usd), "--out", str(out), "--num-queries", "300", *FAST]) == 0
+    assert main(["render", str(usd), "--out", str(out), "--num-queries", "300", *RENDER_FAST]) == 0
     _, values = read_queries(out / "queries.parquet")
     assert (values[:, 2] > 1e-3).all()  # none on the glossy floor
     f = write_queries_file(tmp_path / "q.parquet")
     out2 = tmp_path / "from_file"
-    assert main(["render", str(usd), "--out", str(out2), "--queries", str(f), *FAST]) == 0
+    assert main(["render", str(usd), "--out", str(out2), "--queries", str(f), *RENDER_FAST]) == 0
     dropped = _meta(out2)["references"]["dropped"]
     assert dropped["glossy"] == 4 and _meta(out2)["queries"]["kept"] == len(ROOM_QUERIES) - 4
 
 
 def test_existing_folder_needs_overwrite_and_stays_intact_on_errors(room_usd, tmp_path, capsys, monkeypatch):
     out = tmp_path / "out"
-    args = ["render", str(room_usd), "--out", str(out), "--num-queries", "200", *FAST]
+    args = ["render", str(room_usd), "--out", str(out), "--num-queries", "200", *RENDER_FAST]
     assert main(args) == 0
     before = {p.name: p.read_bytes() for p in out.iterdir()}
     line = _fails(capsys, args)
@@ -400,12 +315,12 @@ def test_existing_folder_needs_overwrite_and_stays_intact_on_errors(room_usd, tm
     assert {p.name: p.read_bytes() for p in out.iterdir()} == before
 
     # an error while writing leaves the old folder as it was and no scratch beside it
-    import gi_bench.dataset.io as io
+    import gi_bench.pipeline.scene_folder as scene_folder
 
     def broken(*a, **k):
         raise OSError(28, "No space left on device")
 
-    monkeypatch.setattr(io, "write_ground_truth", broken)
+    monkeypatch.setattr(scene_folder, "write_ground_truth", broken)  # the one writer of scene folders
     assert "No space left" in _fails(capsys, [*args, "--overwrite"])
     monkeypatch.undo()
     assert {p.name: p.read_bytes() for p in out.iterdir()} == before
@@ -423,14 +338,14 @@ def test_existing_folder_needs_overwrite_and_stays_intact_on_errors(room_usd, tm
 
     empty = tmp_path / "empty"
     empty.mkdir()
-    assert main(["render", str(room_usd), "--out", str(empty), "--num-queries", "50", *FAST]) == 0
+    assert main(["render", str(room_usd), "--out", str(empty), "--num-queries", "50", *RENDER_FAST]) == 0
     assert {p.name for p in empty.iterdir()} == FILES
 
 
 def test_reader_warnings_go_to_stderr_and_meta(tmp_path, capsys):
     usd = write_box_room(tmp_path / "patch.usda", unbound_patch=True)
     out = tmp_path / "out"
-    assert main(["render", str(usd), "--out", str(out), "--num-queries", "100", *FAST]) == 0
+    assert main(["render", str(usd), "--out", str(out), "--num-queries", "100", *RENDER_FAST]) == 0
     captured = capsys.readouterr()
     lines = captured.err.strip().splitlines()
     assert lines and all(line.startswith("gi-bench: warning: ") for line in lines), captured.err

@@ -4,8 +4,14 @@ import os
 
 import pytest
 
-from gi_bench.dataset.executors import RENDER_THREADS_ENV, THREAD_ENV_VARS, LocalExecutor, make_executor, render_threads
 from gi_bench.errors import UsageError
+from gi_bench.pipeline.executors import (
+    RENDER_THREADS_ENV,
+    THREAD_ENV_VARS,
+    LocalExecutor,
+    make_executor,
+    render_threads,
+)
 
 
 def _probe(k):

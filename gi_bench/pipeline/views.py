@@ -1,7 +1,7 @@
 """The views of one scene as dataset content: rendered, turned into query rows, written, recorded.
 
-Shared by `gi-bench generate` (`gi_bench.dataset.generate`) and `gi-bench render`
-(`gi_bench.render.render_usd`), so both write views the same way:
+Shared by `gi-bench generate` (`gi_bench.pipeline.generate`) and `gi-bench render`
+(`gi_bench.pipeline.render_usd`), so both write views the same way:
 
 - `render_scene_views` renders each camera with `gi_bench.render.views.render_view` (raster
   query points with their ground truth by the probe-ray estimator, shaded EXR + AOVs, PNG
@@ -19,13 +19,20 @@ Shared by `gi-bench generate` (`gi_bench.dataset.generate`) and `gi-bench render
 
 from __future__ import annotations
 
+import dataclasses
+import json
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
+from gi_bench.dataset.exr import channel_names, write_exr, write_png_preview
 from gi_bench.dataset.layout import view_file_names, view_id
 from gi_bench.dataset.manifest import FileRecord
+from gi_bench.files import atomic_write_text, sha256_file
+from gi_bench.render.views import PIXEL_CLASSES, PT_MAX_DEPTH, ViewResult, render_view
+
+VIEW_FORMAT_VERSION = 1
 
 
 @dataclass(frozen=True)
@@ -67,8 +74,6 @@ class ViewRows:
 
 def render_scene_views(converted, cameras, settings: ViewSettings, seeds: list[int]) -> list:
     """One `ViewResult` per camera, view ids ``view_00``, ``view_01``, ... (estimator seed per view)."""
-    from gi_bench.render.views import render_view
-
     if len(seeds) != len(cameras):
         raise ValueError(f"need one seed per camera, got {len(seeds)} for {len(cameras)}")
     return [render_view(converted, cam, settings.width, settings.height, view_id=view_id(k),
@@ -100,9 +105,6 @@ def view_rows(results: list, first_query_id: int) -> ViewRows:
 
 def write_scene_views(folder: str | Path, results: list) -> dict[str, FileRecord]:
     """Write every view's files under ``folder/views/``; {scene-relative name: FileRecord}."""
-    from gi_bench.files import sha256_file
-    from gi_bench.render.views import write_view
-
     folder = Path(folder)
     files: dict[str, FileRecord] = {}
     for k, r in enumerate(results):
@@ -124,18 +126,12 @@ def view_meta(results: list, rows: ViewRows) -> list[dict]:
             "room": int(r.camera.room), "queries": int(len(r.queries)),
             "query_id_first": int(ids[0]) if len(ids) else None, "query_id_last": int(ids[-1]) if len(ids) else None,
             "pixels": int(r.counts["pixels"]), "pixels_by_class": {c: int(r.counts[f"pixels_{c}"]) for c in
-                                                                   _pixel_classes()},
+                                                                   PIXEL_CLASSES},
             "path_traced": r.pt_image is not None, "pt_spp": int(r.pt_spp),
             "files": sorted(names[kind] for kind in (("json", "exr", "png", "pt_exr", "pt_png")
                                                      if r.pt_image is not None else ("json", "exr", "png"))),
         })
     return out
-
-
-def _pixel_classes() -> tuple[str, ...]:
-    from gi_bench.render.views import PIXEL_CLASSES
-
-    return PIXEL_CLASSES
 
 
 def view_timings(results: list) -> list[dict]:
@@ -162,5 +158,60 @@ def summarize_views(meta_views: list[dict] | None) -> dict:
             "pt_spp": spps.pop() if len(spps) == 1 else None}
 
 
+EXR_LAYERS: tuple[str, ...] = ("beauty", "albedo", "normal", "position", "depth", "emission", "irradiance",
+                               "stderr", "spp", "pixel_class")
+
+
+RENDERER_KEYS: tuple[str, ...] = ("variant", "mitsuba_version", "drjit_version", "device")
+
+
+def write_view(folder: str | Path, result: ViewResult, view_index: int | None = None) -> dict[str, Path]:
+    """Write a view's files under ``folder/views/`` (names: `view_file_names`); returns the paths.
+
+    view_index: the integer the view's raster rows carry in the ``view_id`` column of
+    queries.parquet (recorded beside the file-name id). The JSON holds content only (camera,
+    resolution, counts, estimator settings and noise statistics, path-traced spp and seed,
+    the renderer's variant and versions) and no wall times, thread counts or host paths, so
+    reruns on any executor write the same bytes; `ViewResult.stats["seconds"]` and
+    `ViewResult.pt_seconds` are for the caller's run log. The JSON is written last, so a
+    view whose JSON exists has all its files.
+    """
+    folder = Path(folder)
+    names = view_file_names(result.view_id)
+    (folder / "views").mkdir(parents=True, exist_ok=True)
+    paths = {k: folder / v for k, v in names.items()}
+    layers = {k: result.layers[k] for k in EXR_LAYERS if k in result.layers}
+    write_exr(paths["exr"], layers)
+    exposure = write_png_preview(paths["png"], result.layers["beauty"])
+    files = {"exr": names["exr"], "png": names["png"]}
+    if result.pt_image is not None:
+        write_exr(paths["pt_exr"], {"beauty": result.pt_image})
+        write_png_preview(paths["pt_png"], result.pt_image, exposure=exposure)
+        files.update(pt_exr=names["pt_exr"], pt_png=names["pt_png"])
+    else:
+        del paths["pt_exr"], paths["pt_png"]
+    record = {
+        "format_version": VIEW_FORMAT_VERSION,
+        "view_id": result.view_id,
+        "view_index": None if view_index is None else int(view_index),
+        "camera": {k: (list(v) if isinstance(v, tuple) else v) for k, v in dataclasses.asdict(result.camera).items()},
+        "resolution": {"width": result.width, "height": result.height},
+        "pixel_convention": ("pinhole, vertical fov; px = column from the left, py = row from the top; one ray "
+                             "through the pixel centre ((px + 0.5) / width, (py + 0.5) / height)"),
+        "pixel_classes": list(PIXEL_CLASSES),
+        "counts": result.counts,
+        "ground_truth": {k: v for k, v in result.stats.items() if k not in ("seconds", "backend")},
+        "path_traced": None if result.pt_image is None else {
+            "integrator": "path", "max_depth": PT_MAX_DEPTH, "sampler": "independent", "pixel_filter": "box",
+            "spp": result.pt_spp, "seed": result.pt_seed},
+        "renderer": {k: result.stats.get("backend", {}).get(k) for k in RENDERER_KEYS},
+        "files": files,
+        "exr_layers": {k: list(channel_names(k, 1 if v.ndim == 2 else v.shape[2])) for k, v in layers.items()},
+        "png_exposure": exposure,
+    }
+    atomic_write_text(paths["json"], json.dumps(record, indent=2, sort_keys=False) + "\n")
+    return paths
+
+
 __all__ = ["ViewRows", "ViewSettings", "render_scene_views", "summarize_views", "view_meta", "view_rows",
-           "view_timings", "write_scene_views"]
+           "view_timings", "write_scene_views", "write_view"]

@@ -21,13 +21,13 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from helpers.cli import GI, gi
+from helpers.datasets import expected_scene_files, scene_file_names, scene_hashes, scratch
 
 from gi_bench.dataset.layout import LOCK_NAME, SCENE_FILES, DatasetLayout
 from gi_bench.dataset.manifest import Manifest, RunLog, SceneMeta
 from gi_bench.files import DirectoryLock
 from gi_bench.generators.presets import get_preset
-
-from .helpers import GI, expected_scene_files, gi, scene_file_names, scene_hashes, scratch
 
 REF_SCENES = 6  # tiny: train 0..3, val 1000000, test 1100000
 
@@ -124,8 +124,8 @@ def test_scene_meta_and_point_files(reference):
 
 def test_view_rows_files_and_hashes(reference, ref_hashes):
     """The view raster rows: one per kept pixel, at the pixel's primary hit; files hashed."""
+    from gi_bench.dataset.exr import read_exr
     from gi_bench.dataset.io import read_ground_truth, read_query_table
-    from gi_bench.render.exr import read_exr
     from gi_bench.render.views import PIXEL_CLASSES, PIXEL_QUERY, pixel_directions
     from gi_bench.scene import Camera
 
@@ -379,8 +379,8 @@ def test_progress_bar_on_a_terminal(tmp_path, reference):
 
 
 def test_config_validate_reports_every_problem(tmp_path):
-    from gi_bench.dataset.generate import GenerateConfig, generate_dataset
     from gi_bench.errors import UsageError
+    from gi_bench.pipeline.generate import GenerateConfig, generate_dataset
 
     config = GenerateConfig(tmp_path / "out", preset="tinyy", num_scenes=0, seed=-1, workers=0, executor="dsk")
     problems = config.validate()
