@@ -23,11 +23,14 @@ from __future__ import annotations
 
 import json
 import os
+import sys
 import zipfile
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from gi_bench.baselines.registry import MODELS, build_model, model_entry
 from gi_bench.errors import UsageError
+from gi_bench.files import atomic_write_with
 
 CHECKPOINT_KIND = "gi-bench-checkpoint"
 CHECKPOINT_FORMAT_VERSION = 1
@@ -48,8 +51,6 @@ class CheckpointInfo:
 
 def _atomic_torch_save(obj, path: Path) -> None:
     import torch
-
-    from gi_bench.files import atomic_write_with
 
     path.parent.mkdir(parents=True, exist_ok=True)
     atomic_write_with(path, lambda f: torch.save(obj, f))
@@ -78,10 +79,6 @@ def save_checkpoint(path: str | os.PathLike, model, model_name: str | None = Non
     """Write `model` as a gi-bench checkpoint at `path`, atomically (temporary sibling + rename), so `path`
     is always either the previous complete file or the new one. `model_name` defaults to the model
     module's ``MODEL_NAME``. Returns the path."""
-    import sys
-
-    from gi_bench.baselines.registry import model_entry
-
     if model_name is None:
         model_name = getattr(sys.modules.get(type(model).__module__), "MODEL_NAME", None)
         if model_name is None:
@@ -144,8 +141,6 @@ def read_checkpoint(path: str | os.PathLike) -> dict:
 
 def model_from_payload(data: dict, source: str = "checkpoint"):
     """Rebuild the model of a `read_checkpoint` payload (weights loaded, eval mode, CPU)."""
-    from gi_bench.baselines.registry import build_model, model_entry
-
     name = data["model_name"]
     if not isinstance(name, str) or name not in _model_names():
         raise UsageError(f"{source} holds model {name!r}, which this gi-bench does not know; "
@@ -164,8 +159,6 @@ def model_from_payload(data: dict, source: str = "checkpoint"):
 
 
 def _model_names() -> list[str]:
-    from gi_bench.baselines.registry import MODELS
-
     return list(MODELS)
 
 

@@ -50,9 +50,11 @@ a model file (`load_model_file` and evaluation accept it).
 from __future__ import annotations
 
 import contextlib
+import importlib
 import json
 import math
 import os
+import warnings
 import zipfile
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -60,7 +62,12 @@ from pathlib import Path
 import torch
 from torch import nn
 
+from gi_bench.baselines import common
+from gi_bench.baselines.checkpoint import load_checkpoint
+from gi_bench.baselines.common import check_inputs
+from gi_bench.baselines.registry import build_model
 from gi_bench.errors import UsageError
+from gi_bench.files import TEMP_PREFIX, fsync_dir, new_token
 
 METADATA_NAME = "gi_bench.json"
 EXPORT_FORMAT_VERSION = 1
@@ -135,8 +142,6 @@ def _export_program(wrapper: nn.Module, example) -> torch.export.ExportedProgram
 @contextlib.contextmanager
 def _input_checks_off():
     """Skip gi_bench.baselines.common's data-dependent input checks while tracing (LoadedModel runs them)."""
-    from gi_bench.baselines import common
-
     saved = common._check
     common._check = lambda *args, **kwargs: None
     try:
@@ -148,8 +153,6 @@ def _input_checks_off():
 def _program_copy(model: nn.Module, model_name: str) -> tuple[nn.Module, int | None]:
     """The model to trace: `model` itself, or for a chunked model an equal copy decoding in one chunk.
     Returns (module, the checkpoint's query_chunk or None)."""
-    from gi_bench.baselines.registry import build_model
-
     config = model.config.to_dict()
     chunk = config.get("query_chunk")
     if not isinstance(chunk, int) or chunk >= PROGRAM_QUERY_CHUNK:
@@ -160,8 +163,6 @@ def _program_copy(model: nn.Module, model_name: str) -> tuple[nn.Module, int | N
 
 
 def _temp_sibling(path: Path) -> Path:
-    from gi_bench.files import TEMP_PREFIX, new_token
-
     # the suffix stays last: torch.export.load insists on a name ending in .pt2
     return path.with_name(f"{TEMP_PREFIX}{new_token()}-{path.name}")
 
@@ -169,8 +170,6 @@ def _temp_sibling(path: Path) -> Path:
 @contextlib.contextmanager
 def _quiet_tracer():
     """Silence TracerWarnings: whether the trace generalises is decided by the verification, not warnings."""
-    import warnings
-
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", torch.jit.TracerWarning)
         yield
@@ -189,9 +188,6 @@ def export_model(checkpoint: str | os.PathLike, out: str | os.PathLike, method: 
                  rtol: float = 1e-4, atol: float = 1e-5, overwrite: bool = False) -> ExportReport:
     """Export the checkpoint's model to `out` (see the module docstring). ``method="auto"`` tries
     torch.export first and falls back to TorchScript tracing, recording why."""
-    from gi_bench.baselines.checkpoint import load_checkpoint
-    from gi_bench.files import fsync_dir
-
     if method not in METHODS:
         raise UsageError(f"unknown export method {method!r}; choose one of {', '.join(METHODS)}")
     out = Path(out)
@@ -311,8 +307,6 @@ class LoadedModel:
         return self.metadata.get("model_name")
 
     def __call__(self, scene_points: torch.Tensor, query_points: torch.Tensor) -> torch.Tensor:
-        from gi_bench.baselines.common import check_inputs
-
         check_inputs(scene_points, query_points)
         # TorchScript's profiling executor re-profiles every new input shape (each scene has its own N), which
         # made an lte program 2x slower than the eager model on its first calls; run it unoptimised instead.
@@ -378,8 +372,6 @@ def _read_metadata(path: Path) -> dict:
 def _import_requirements(path: Path) -> None:
     """Import the modules a program's custom operators live in (its record's ``requires``) before loading it:
     torch resolves ``torch.ops.gi_bench.*`` calls while it loads. Only gi_bench modules are imported."""
-    import importlib
-
     for module in _read_metadata(path).get("requires") or ():
         if not isinstance(module, str) or not (module == "gi_bench" or module.startswith("gi_bench.")):
             raise UsageError(f"{str(path)!r} asks to import {module!r} before loading; only gi_bench modules are "

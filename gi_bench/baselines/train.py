@@ -63,7 +63,11 @@ import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from gi_bench import __version__
+from gi_bench.baselines.checkpoint import model_from_payload, read_checkpoint, save_checkpoint
+from gi_bench.baselines.registry import build_model, make_config, model_entry
 from gi_bench.errors import GiBenchError, UsageError
+from gi_bench.files import atomic_write_text, check_writable_location
 from gi_bench.progress import Progress, auto_progress
 from gi_bench.timestamps import utc_now
 
@@ -301,8 +305,6 @@ def constant_baseline(train_info, val_info, max_queries, device, dist_info=None)
 
 
 def _write_log(path: Path, rows: list[dict]) -> None:
-    from gi_bench.files import atomic_write_text
-
     buf = io.StringIO()
     w = csv.DictWriter(buf, fieldnames=LOG_COLUMNS, lineterminator="\n")
     w.writeheader()
@@ -352,8 +354,6 @@ def _resolve_device(config: TrainConfig, dist_info: _Dist):
 
 
 def _check_output(config: TrainConfig) -> None:
-    from gi_bench.files import check_writable_location
-
     out = Path(config.out)
     if out.is_dir():
         raise UsageError(f"--out {str(out)!r} is a folder; give the checkpoint file path, "
@@ -374,8 +374,6 @@ def _check_output(config: TrainConfig) -> None:
 
 def _resume_state(config: TrainConfig, data_identity: dict) -> dict:
     """The checked resume state of the checkpoint at config.out."""
-    from gi_bench.baselines.checkpoint import read_checkpoint
-
     data = read_checkpoint(config.out)
     name = data["model_name"]
     if name != config.model:
@@ -404,7 +402,6 @@ def train(config: TrainConfig, dist_info: _Dist | None = None) -> TrainResult:
     problems = config.validate()
     if problems:
         raise UsageError("; ".join(problems))
-    from gi_bench.baselines.registry import build_model, make_config, model_entry
 
     model_entry(config.model)
     dist_info = dist_info or detect_distributed()
@@ -424,8 +421,6 @@ def train(config: TrainConfig, dist_info: _Dist | None = None) -> TrainResult:
                          f"{resume['resume']['step']}; give a later step")
 
     import torch
-
-    from gi_bench.baselines.checkpoint import model_from_payload, save_checkpoint
 
     if dist_info.enabled:
         import torch.distributed as dist
@@ -640,8 +635,6 @@ def hash_seed(*words: int) -> int:
 def _training_record(config: TrainConfig, train_info, step: int, wall_s: float, val, baseline, device,
                      dist_info: _Dist, use_amp: bool, model_config) -> dict:
     import torch
-
-    from gi_bench import __version__
 
     dev = str(device)
     if device.type == "cuda":

@@ -41,7 +41,9 @@ run killed at any moment, even after submission.json, is finished by rerunning t
 
 from __future__ import annotations
 
+import gc
 import hashlib
+import io
 import json
 import os
 import shutil
@@ -51,7 +53,24 @@ from pathlib import Path
 
 import numpy as np
 
+from gi_bench.baselines.checkpoint import load_checkpoint
+from gi_bench.benchmark.scaling import _vm_kib
+from gi_bench.benchmark.submission import RESULTS_NAME, SUBMISSION_NAME, validate_submission, write_predictions
+from gi_bench.dataset.align import align_query_ids
+from gi_bench.dataset.layout import GROUND_TRUTH_NAME, QUERIES_NAME, SCENE_POINTS_NAME, DatasetLayout
+from gi_bench.dataset.layout import view_id as view_name
 from gi_bench.errors import UsageError
+from gi_bench.files import (
+    TEMP_PREFIX,
+    TRASH_PREFIX,
+    atomic_write_bytes,
+    atomic_write_text,
+    discard,
+    fsync_dir,
+    scratch_owner_alive,
+    sha256_file,
+)
+from gi_bench.machine import cpu_name
 from gi_bench.progress import LogProgress, Progress, bar
 from gi_bench.timestamps import utc_now
 
@@ -151,8 +170,6 @@ class _ModuleRunner(_Runner):
     """A gi-bench checkpoint: the rebuilt nn.Module's own encode/decode."""
 
     def __init__(self, path: Path, device, digest: str) -> None:
-        from gi_bench.baselines.checkpoint import load_checkpoint
-
         self.path, self.digest = path, digest
         self.module, self.info = load_checkpoint(path, device=device)
         self.device = device
@@ -260,9 +277,7 @@ class _OracleRunner(_Runner):
         self.data = data
 
     def encode(self, scene):
-        from gi_bench.dataset.align import align_query_ids
         from gi_bench.dataset.io import read_ground_truth
-        from gi_bench.dataset.layout import GROUND_TRUTH_NAME, DatasetLayout
 
         path = DatasetLayout(self.data).scene_file(scene.scene_id, GROUND_TRUTH_NAME)
         if not path.is_file():
@@ -291,8 +306,6 @@ class _OracleRunner(_Runner):
 
 
 def _sha256(path: Path) -> str:
-    from gi_bench.files import sha256_file
-
     return sha256_file(path)
 
 
@@ -326,7 +339,6 @@ def _release_free_memory() -> None:
     before a scene is what is live: otherwise a scene (or a model evaluated before it in the same process) that
     freed a large block leaves it resident, the next scene reuses it without growing RSS, and its peak reads low."""
     import ctypes
-    import gc
 
     gc.collect()
     try:
@@ -362,7 +374,6 @@ class _Memory:
         if self.cuda:
             self.torch.cuda.synchronize(self.device)
             return max(0, int(self.torch.cuda.max_memory_allocated(self.device) - self.base))
-        from gi_bench.benchmark.scaling import _vm_kib
 
         hwm = _vm_kib("VmHWM") * 1024
         # Without a working reset (old kernels, some containers) VmHWM may hold an earlier, larger peak:
@@ -390,7 +401,6 @@ def _load_scene(data: Path, sid: str, device) -> _Scene:
     import torch
 
     from gi_bench.dataset.io import read_query_table, read_scene_points
-    from gi_bench.dataset.layout import QUERIES_NAME, SCENE_POINTS_NAME, DatasetLayout
 
     layout = DatasetLayout(data)
     for name in (SCENE_POINTS_NAME, QUERIES_NAME):
@@ -405,8 +415,6 @@ def _load_scene(data: Path, sid: str, device) -> _Scene:
 
 def _chunks(view_id: np.ndarray, batch: int) -> list[tuple[str | None, np.ndarray]]:
     """[(view name or None for surface rows, row indices)] in decode order, each at most `batch` rows."""
-    from gi_bench.dataset.layout import view_id as view_name
-
     groups: list[tuple[str | None, np.ndarray]] = []
     surface = np.flatnonzero(view_id < 0)
     groups.append((None, surface))
@@ -502,7 +510,6 @@ def hardware_block(device) -> dict:
     if device.type == "cuda":
         props = torch.cuda.get_device_properties(device)
         return {"device": f"cuda:{device.index or 0}", "name": props.name, "memory_bytes": int(props.total_memory)}
-    from gi_bench.machine import cpu_name
 
     name = cpu_name()
     cores = os.cpu_count() or 1
@@ -525,9 +532,6 @@ def _partial_identity(runner: _Runner, info, config: EvaluateConfig, device) -> 
 
 def _prepare_out(out: Path, identity: dict, overwrite: bool) -> tuple[Path, set[str]]:
     """Create/inspect OUT; returns (.partial folder, scene ids already done there)."""
-    from gi_bench.benchmark.submission import RESULTS_NAME, SUBMISSION_NAME
-    from gi_bench.files import TEMP_PREFIX, TRASH_PREFIX, atomic_write_text
-
     partial = out / PARTIAL_DIR
     state_path = partial / RUN_STATE_NAME
     if out.exists() and not out.is_dir():
@@ -572,18 +576,12 @@ def _prepare_out(out: Path, identity: dict, overwrite: bool) -> tuple[Path, set[
 
 def _remove_dead_scratch(out: Path) -> None:
     """Remove the ``.tmp-*`` / ``.trash-*`` entries of OUT whose writer has died (a killed run's leftovers)."""
-    from gi_bench.files import TEMP_PREFIX, TRASH_PREFIX, discard, scratch_owner_alive
-
     for p in out.iterdir():
         if p.name.startswith((TEMP_PREFIX, TRASH_PREFIX)) and not scratch_owner_alive(p.name):
             discard(p)
 
 
 def _save_partial(partial: Path, sid: str, pred: np.ndarray, query_id: np.ndarray, timing: SceneTiming) -> None:
-    import io
-
-    from gi_bench.files import atomic_write_bytes, atomic_write_text
-
     buf = io.BytesIO()
     np.savez(buf, query_id=query_id.astype(np.uint32), irradiance=pred)
     atomic_write_bytes(partial / f"{sid}.npz", buf.getvalue())  # before the json: the json marks it done
@@ -613,9 +611,7 @@ def run_evaluate(config: EvaluateConfig) -> EvaluateReport:
     """Run `config.model` on every scene of the split and write the submission (see the module docstring)."""
     import torch
 
-    from gi_bench.benchmark.submission import SUBMISSION_NAME, validate_submission, write_predictions
     from gi_bench.dataset.torch_data import open_split
-    from gi_bench.files import atomic_write_text, discard, fsync_dir
 
     if config.batch_queries < 1:
         raise UsageError(f"--batch-queries must be at least 1, got {config.batch_queries}")

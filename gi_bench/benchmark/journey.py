@@ -18,10 +18,15 @@ without them evaluates the constant anchor only and says so.
 
 from __future__ import annotations
 
+import json
+import subprocess
 import sys
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from gi_bench.benchmark.leaderboard import build_leaderboard
+from gi_bench.benchmark.scaling import ScalingConfig, run_scaling
+from gi_bench.benchmark.tradeoff import TradeoffConfig, format_table, run_tradeoff
 from gi_bench.errors import UsageError
 
 DEMO_SPLIT = "test"
@@ -54,8 +59,6 @@ class DemoReport:
 
 
 def _evaluate_in_subprocess(model: str, data: Path, sub: Path, name: str, overwrite: bool) -> None:
-    import subprocess
-
     cmd = [sys.executable, "-m", "gi_bench.cli", "evaluate", model, "--data", str(data), "--split", DEMO_SPLIT,
            "--out", str(sub), "--name", name, *(["--overwrite"] if overwrite else [])]
     proc = subprocess.run(cmd, capture_output=True, text=True)
@@ -74,12 +77,7 @@ def _say(text: str) -> None:
 
 def run_demo(out: str | Path, workers: int = 1, overwrite: bool = False, executor: str = "local",
              dask_address: str | None = None) -> DemoReport:
-    import json
-
-    from gi_bench.benchmark.leaderboard import build_leaderboard
-    from gi_bench.benchmark.scaling import ScalingConfig, run_scaling
     from gi_bench.benchmark.score import results_table
-    from gi_bench.benchmark.tradeoff import TradeoffConfig, format_table, run_tradeoff
     from gi_bench.pipeline.generate import GenerateConfig, generate_dataset
 
     out = Path(out).expanduser().absolute()

@@ -35,10 +35,22 @@ import os
 import re
 import shutil
 from dataclasses import dataclass, field
+from importlib import resources
 from pathlib import Path
 from typing import Any
 
+from gi_bench import __version__
 from gi_bench.errors import UsageError
+from gi_bench.files import (
+    check_writable_location,
+    commit_dir,
+    discard,
+    exchange_dirs,
+    fsync_dir,
+    fsync_file,
+    make_temp_dir,
+    new_token,
+)
 from gi_bench.timestamps import utc_now
 
 INDEX_NAME = "index.html"
@@ -188,8 +200,6 @@ def read_embedded_data(index_html: str) -> Any:
 
 
 def _site_asset(name: str) -> str:
-    from importlib import resources
-
     text = resources.files("gi_bench.benchmark").joinpath("site", name).read_text(encoding="utf-8")
     if "</" in text and re.search(r"</(script|style)", text, flags=re.I):
         raise RuntimeError(f"site asset {name} contains a closing tag and cannot be inlined")
@@ -784,8 +794,6 @@ class LeaderboardReport:
 
 def _check_out(out: Path, overwrite: bool) -> bool:
     """True when `out` exists and is to be replaced; raises UsageError when it may not be written."""
-    from gi_bench.files import check_writable_location
-
     if out.exists() or out.is_symlink():
         if out.is_symlink() or not out.is_dir():
             raise UsageError(f"--out {str(out)!r} exists and is not a folder; choose a new folder path")
@@ -818,9 +826,6 @@ def build_leaderboard(results: list[Path], out: Path, tradeoff: Path | None = No
     per axis (and its full report linked). Raises UsageError (one line: the problem and the fix) on bad input; `out`
     then is left as it was.
     """
-    from gi_bench import __version__
-    from gi_bench.files import commit_dir, discard, make_temp_dir, new_token
-
     out = Path(out)
     entries = _load_results([Path(p) for p in results])
     _check_folder(tradeoff, "--tradeoff", "gi-bench tradeoff")
@@ -912,8 +917,6 @@ def _stress_html(info: dict | None) -> str:
 
 
 def _swap_in(tmp: Path, out: Path) -> bool:
-    from gi_bench.files import exchange_dirs, fsync_dir, fsync_file
-
     for p in sorted(tmp.rglob("*")):
         if p.is_file():
             fsync_file(p)

@@ -50,17 +50,25 @@ afresh. This module's top level imports the standard library only: the CLI impor
 
 from __future__ import annotations
 
+import csv
 import dataclasses
 import json
 import math
 import os
+import platform
+import statistics
 import subprocess
 import sys
 import time
 from dataclasses import dataclass, field
 from datetime import UTC, datetime
+from importlib import metadata
 from pathlib import Path
 from typing import Any
+
+from gi_bench.baselines.registry import MODELS, build_model, did_you_mean, make_config, preset_names
+from gi_bench.errors import UsageError
+from gi_bench.machine import cpu_name
 
 MODES = ("infer", "train")
 POLL_S = 0.02
@@ -170,8 +178,6 @@ def _is_oom(exc: BaseException) -> bool:
 def run_child(spec: ScalingSpec) -> dict:
     """Measure one point in this process (the subprocess side of `measure`)."""
     import torch
-
-    from gi_bench.baselines.registry import build_model, make_config
 
     if spec.threads:
         torch.set_num_threads(int(spec.threads))
@@ -342,8 +348,6 @@ class ScalingConfig:
 
     def validate(self) -> list[str]:
         """Every problem of this config, each naming the fix (no imports beyond the light registry)."""
-        from gi_bench.baselines.registry import MODELS, did_you_mean
-
         problems = []
         if not self.models:
             problems.append("no models given; name at least one, e.g. --models lte,renderformer")
@@ -389,8 +393,6 @@ class ScalingConfig:
 
     def check(self) -> None:
         """Raise one `UsageError` listing every problem; also that CUDA exists when asked for."""
-        from gi_bench.errors import UsageError
-
         problems = self.validate()
         if problems:
             raise UsageError("; ".join(problems))
@@ -451,8 +453,6 @@ def _spread(median, low, high, scale: float, fmt: str) -> str:
 
 def parse_primitives(text: str) -> tuple[int, ...]:
     """``"1e3,4096,1.6e4"`` -> (1000, 4096, 16000): whole numbers >= 1, sorted, duplicates dropped."""
-    from gi_bench.errors import UsageError
-
     values = []
     for item in (x.strip() for x in str(text).split(",")):
         if not item:
@@ -479,8 +479,6 @@ def parse_primitives(text: str) -> tuple[int, ...]:
 
 def parse_names(text: str, what: str) -> tuple[str, ...]:
     """``"lte, renderformer"`` -> ("lte", "renderformer"), order kept, duplicates dropped."""
-    from gi_bench.errors import UsageError
-
     names = tuple(dict.fromkeys(x.strip() for x in str(text).split(",") if x.strip()))
     if not names:
         raise UsageError(f"--{what} is empty; give a comma-separated list")
@@ -501,10 +499,6 @@ def default_limit_bytes(fraction: float = DEFAULT_LIMIT_FRACTION) -> int:
 
 def machine_info() -> dict:
     """What the numbers were measured on: CPU, cores, memory, load, OS, Python."""
-    import platform
-
-    from gi_bench.machine import cpu_name
-
     info = {"cpu": cpu_name(), "cores": os.cpu_count(), "platform": platform.platform(),
             "python": platform.python_version(),
             "memory_bytes": os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES"),
@@ -518,8 +512,6 @@ def machine_info() -> dict:
 
 
 def _package_version(name: str) -> str | None:
-    from importlib import metadata
-
     try:
         return metadata.version(name)
     except metadata.PackageNotFoundError:
@@ -538,8 +530,6 @@ def _atomic_write(path: Path, write) -> None:
 
 
 def _write_csv(path: Path, columns, rows: list[dict]) -> None:
-    import csv
-
     def write(tmp: Path) -> None:
         with open(tmp, "w", newline="") as f:
             w = csv.DictWriter(f, fieldnames=list(columns), lineterminator="\n")
@@ -556,10 +546,6 @@ def _write_json(path: Path, data: dict) -> None:
 
 def _read_rows(path: Path) -> list[dict]:
     """The rows of an earlier scaling.csv, typed; a file that is not one -> `UsageError`."""
-    import csv
-
-    from gi_bench.errors import UsageError
-
     def num(text: str, cast):
         return None if text in ("", None) else cast(text)
 
@@ -579,8 +565,6 @@ def _read_rows(path: Path) -> list[dict]:
 
 def _prior_rows(out: Path, config: ScalingConfig) -> list[dict]:
     """Rows of an earlier run in `out` that this run may reuse; other settings -> `UsageError`."""
-    from gi_bench.errors import UsageError
-
     csv_path, json_path = out / CSV_NAME, out / JSON_NAME
     if not csv_path.exists():
         return []
@@ -613,8 +597,6 @@ def _row(config: ScalingConfig, model: str, kernel: str, primitives: int, repeat
 def summarize(rows: list[dict]) -> list[dict]:
     """One row per (model, kernel, mode, device, primitives, queries): median, min and max over the ``ok`` repeats;
     status ``ok`` when every repeat is, else the first failure (``oom`` > ``error`` > ``skipped``)."""
-    import statistics
-
     groups: dict[tuple, list[dict]] = {}
     for r in rows:
         groups.setdefault((r["model"], r["kernel"], r["mode"], r["device"], r["primitives"], r["queries"]),
@@ -650,9 +632,6 @@ def run_scaling(config: ScalingConfig, progress=None) -> ScalingReport:
     on. The CSV is rewritten after every point, so an interrupted run resumes where it stopped. `progress` (e.g.
     `print`) receives one line per point.
     """
-    from gi_bench.baselines.registry import preset_names
-    from gi_bench.errors import UsageError
-
     config.check()
     say = progress or (lambda _line: None)
     out = Path(config.out)

@@ -35,7 +35,31 @@ from pathlib import Path
 
 import numpy as np
 
+from gi_bench import __version__
+from gi_bench.benchmark.submission import (
+    IRRADIANCE_COLUMNS,
+    SUBMISSION_NAME,
+    read_json_document,
+    validate_results_document,
+    validate_submission,
+)
+from gi_bench.dataset.align import align_query_ids
+from gi_bench.dataset.exr import read_exr
+from gi_bench.dataset.layout import GROUND_TRUTH_NAME, QUERIES_NAME, DatasetLayout, view_file_names, view_id
 from gi_bench.errors import UsageError
+from gi_bench.files import (
+    atomic_write_text,
+    commit_dir,
+    discard,
+    make_temp_dir,
+    new_token,
+    scratch_owner_alive,
+    sha256_file,
+)
+from gi_bench.metrics.aggregate import aggregate_queries, aggregate_views, mean_over_scenes, scene_seed
+from gi_bench.metrics.image import IMAGE_METRICS, score_view, tonemap, tonemap_exposure
+from gi_bench.metrics.query import QUERY_METRICS
+from gi_bench.render.views import PIXEL_QUERY
 from gi_bench.timestamps import utc_now
 
 NOISE_SEED = 0
@@ -93,7 +117,6 @@ def _read_scene(data: Path, sid: str, pred_qid: np.ndarray, pred_irr: np.ndarray
     """(the scene's query table, and aligned to its rows: reference irradiance, its standard error, the
     predicted irradiance); `UsageError` when the references or the predictions lack some query id."""
     from gi_bench.dataset.io import read_ground_truth, read_query_table
-    from gi_bench.dataset.layout import GROUND_TRUTH_NAME, QUERIES_NAME, DatasetLayout
 
     layout = DatasetLayout(data)
     table = read_query_table(layout.scene_file(sid, QUERIES_NAME))
@@ -108,18 +131,12 @@ def _read_scene(data: Path, sid: str, pred_qid: np.ndarray, pred_irr: np.ndarray
 
 
 def _align(source_ids: np.ndarray, wanted: np.ndarray, sid: str, what: str) -> np.ndarray:
-    from gi_bench.dataset.align import align_query_ids
-
     return align_query_ids(source_ids, wanted, f"scene {sid}: the {what} lack some query ids of queries.parquet; "
                                                f"regenerate the scene or rewrite the {what}")
 
 
 def _view_inputs(data: Path, sid: str, table, pred: np.ndarray, gt: np.ndarray, sigma: np.ndarray):
     """{view_id: (pred image, reference image, mask, albedo, (rows' py, px), gt rows, sigma rows)}."""
-    from gi_bench.dataset.exr import read_exr
-    from gi_bench.dataset.layout import DatasetLayout, view_file_names, view_id
-    from gi_bench.render.views import PIXEL_QUERY
-
     layout = DatasetLayout(data)
     out = {}
     for k in np.unique(table.view_id[table.view_id >= 0]):
@@ -145,9 +162,6 @@ def _view_inputs(data: Path, sid: str, table, pred: np.ndarray, gt: np.ndarray, 
 
 def _view_floors(views: dict, rng: np.random.Generator) -> dict[str, float]:
     """Mean over views of each image metric of a noisy reference against the reference (VIEW_FLOOR_DRAWS draws)."""
-    from gi_bench.metrics.aggregate import mean_over_scenes
-    from gi_bench.metrics.image import IMAGE_METRICS, score_view
-
     per_view = {}
     for vid, (_pred, ref, mask, albedo, (py, px), g, s) in views.items():
         draws = []
@@ -166,8 +180,6 @@ def _view_floors(views: dict, rng: np.random.Generator) -> dict[str, float]:
 def _write_images(folder: Path, sid: str, views: dict) -> dict:
     import matplotlib
     from PIL import Image
-
-    from gi_bench.metrics.image import tonemap, tonemap_exposure
 
     matplotlib.use("Agg")
     from matplotlib import colormaps
@@ -193,8 +205,6 @@ def _predictions_by_scene(path: Path) -> dict[str, tuple[np.ndarray, np.ndarray]
     """{scene id: (query ids [M] uint32, irradiance [M, 3] float32)} of a predictions file, in file order."""
     import pyarrow.compute as pc
     import pyarrow.parquet as pq
-
-    from gi_bench.benchmark.submission import IRRADIANCE_COLUMNS
 
     table = pq.read_table(path)
     scenes = table.column("scene_id").combine_chunks()
@@ -223,8 +233,6 @@ class _Scores:
 
 def score_submission(config: ScoreConfig) -> ScoreReport:
     """Validate and score the submission against the dataset; write results.json (and view PNGs)."""
-    from gi_bench.files import commit_dir, discard, new_token
-
     sub_dir = Path(config.submission)
     data = Path(config.data).expanduser().absolute()
     out = Path(config.out)
@@ -259,7 +267,6 @@ def _check_out(out: Path, overwrite: bool) -> None:
 def _open_valid_submission(sub_dir: Path, data: Path):
     """Validate the submission against the dataset (refused with its first problem and the count), then return
     (its submission.json, the split it was made for, opened with its ground truth)."""
-    from gi_bench.benchmark.submission import SUBMISSION_NAME, read_json_document, validate_submission
     from gi_bench.dataset.torch_data import open_split
 
     problems = validate_submission(sub_dir, data)
@@ -275,8 +282,6 @@ def _open_valid_submission(sub_dir: Path, data: Path):
 def _images_scratch(out: Path) -> Path:
     """A fresh scratch folder for the view PNGs beside `out`, after removing the scratch of killed scorings
     (those whose process is gone)."""
-    from gi_bench.files import discard, make_temp_dir, scratch_owner_alive
-
     out.parent.mkdir(parents=True, exist_ok=True)
     for stale in out.parent.glob(".tmp-images-*"):
         if not scratch_owner_alive(stale.name):
@@ -287,8 +292,6 @@ def _images_scratch(out: Path) -> Path:
 def _score_scenes(data: Path, scene_ids: list[str], preds: dict, img_tmp: Path | None) -> _Scores:
     """Per scene: align the predictions and the references to its queries, keep the sampled surface queries
     for the query metrics, score every view with its noise floors, and (with `img_tmp`) write its PNGs."""
-    from gi_bench.metrics.aggregate import aggregate_views, scene_seed
-
     scores = _Scores()
     for sid in scene_ids:
         table, gt, sigma, pred = _read_scene(data, sid, *preds[sid])
@@ -309,10 +312,6 @@ def _score_scenes(data: Path, scene_ids: list[str], preds: dict, img_tmp: Path |
 def _metric_blocks(scores: _Scores, scene_ids: list[str]) -> tuple[dict, dict, dict]:
     """results.json's ``metrics`` and ``noise_floors`` (per scene and the split's means: the query metrics
     with their Monte Carlo floors, then the view metrics) and ``metric_info`` of every metric present."""
-    from gi_bench.metrics.aggregate import aggregate_queries, mean_over_scenes
-    from gi_bench.metrics.image import IMAGE_METRICS
-    from gi_bench.metrics.query import QUERY_METRICS
-
     q = aggregate_queries(scores.query_inputs, seed=NOISE_SEED) if scores.query_inputs else None
     per_scene, floors = {}, {}
     for sid in scene_ids:
@@ -353,10 +352,6 @@ def _submission_block(sub: dict, scenes: int) -> dict:
 
 def _results_document(sub_dir: Path, sub: dict, info, scores: _Scores, images_dir: Path) -> dict:
     """The results.json document, checked against its schema (an invalid one is gi-bench's bug: RuntimeError)."""
-    from gi_bench import __version__
-    from gi_bench.benchmark.submission import SUBMISSION_NAME, validate_results_document
-    from gi_bench.files import sha256_file
-
     metrics, noise_floors, metric_info = _metric_blocks(scores, info.scene_ids)
     doc = {
         "schema_version": "1.0", "kind": "gi-bench-results", "gi_bench_version": __version__,
@@ -384,8 +379,6 @@ def _results_document(sub_dir: Path, sub: dict, info, scores: _Scores, images_di
 def _write_results(out: Path, doc: dict, images_dir: Path) -> None:
     """Write results.json atomically, then remove the images folders of earlier scorings (and orphans), so that
     a crash at any moment leaves a results.json whose images are its own."""
-    from gi_bench.files import atomic_write_text, discard
-
     atomic_write_text(out, json.dumps(doc, indent=1) + "\n")
     for old in out.parent.glob(f"{out.stem}{IMAGES_SUFFIX}*"):
         if old.is_dir() and old.name != images_dir.name:
@@ -436,8 +429,6 @@ def r_info(results: list[dict], metric: str) -> bool:
         mi = r.get("metric_info", {}).get(metric)
         if mi:
             return bool(mi["higher_is_better"])
-    from gi_bench.metrics.image import IMAGE_METRICS
-    from gi_bench.metrics.query import QUERY_METRICS
 
     spec = QUERY_METRICS.get(metric) or IMAGE_METRICS.get(metric)
     return bool(spec and spec.higher_is_better)

@@ -34,7 +34,10 @@ from typing import Any
 
 import numpy as np
 
+from gi_bench.dataset.layout import QUERIES_NAME, DatasetLayout
+from gi_bench.dataset.manifest import Manifest
 from gi_bench.errors import UsageError
+from gi_bench.files import TEMP_PREFIX, fsync_dir, new_token
 
 SCHEMA_VERSION = "1.0"
 SUBMISSION_KIND = "gi-bench-submission"
@@ -195,9 +198,6 @@ class _DatasetView:
 
 
 def _dataset_checks(sub: Any, data_dir: Path, problems: list[Problem]) -> _DatasetView:
-    from gi_bench.dataset.layout import QUERIES_NAME, DatasetLayout
-    from gi_bench.dataset.manifest import Manifest
-
     layout = DatasetLayout(data_dir)
     try:
         manifest = Manifest.load(layout.manifest_path)
@@ -575,8 +575,6 @@ def write_predictions(path: str | os.PathLike, scene_ids, query_ids, irradiance)
     import pyarrow as pa
     import pyarrow.compute as pc
     import pyarrow.parquet as pq
-
-    from gi_bench.files import TEMP_PREFIX, fsync_dir, new_token
 
     path = Path(path)
     if not path.name.endswith(".parquet"):

@@ -38,6 +38,7 @@ from gi_bench.dataset.layout import (
 )
 from gi_bench.dataset.schema import FORMAT_VERSION
 from gi_bench.errors import UsageError
+from gi_bench.files import sha256_file
 
 MANIFEST_KIND = "gi-bench-dataset"
 RUN_LOG_KIND = "gi-bench-run-log"
@@ -213,8 +214,6 @@ class Manifest:
         return problems
 
     def _check_files(self, root: Path) -> list[str]:
-        from gi_bench.files import sha256_file
-
         problems: list[str] = []
         for rel, digest in sorted(self.files.items()):
             path = root / rel

@@ -27,10 +27,15 @@ set the thread variables before numpy loads, and dask is imported only by `DaskE
 
 from __future__ import annotations
 
+import logging
 import os
 import sys
+import threading
 from collections.abc import Callable, Iterable, Iterator
 from typing import Any
+from urllib.parse import urlsplit
+
+from gi_bench.errors import GiBenchError, UsageError
 
 THREAD_ENV_VARS: tuple[str, ...] = (
     "OMP_NUM_THREADS",
@@ -186,8 +191,6 @@ DASK_TASK_RETRIES = 2
 
 def check_dask_address(address: Any) -> str | None:
     """Why `address` is not a scheduler address ``tcp://HOST:PORT``, or None when it is."""
-    from urllib.parse import urlsplit
-
     problem = (f"--dask-address must look like tcp://HOST:PORT, got {address!r}; "
                "pass the address that 'dask scheduler' prints")
     if not isinstance(address, str) or not address:
@@ -206,8 +209,6 @@ def check_dask_address(address: Any) -> str | None:
 
 def _import_distributed():
     """The `distributed` module, or a one-line UsageError telling how to install it."""
-    from gi_bench.errors import UsageError
-
     try:
         import distributed
     except ImportError:
@@ -221,7 +222,6 @@ def dask_setup(worker) -> None:
     Ctrl-C reaches the whole process group, and the parent alone decides what to do (it
     shuts the cluster down), as with the local executor's workers."""
     import signal
-    import threading
 
     if threading.current_thread() is threading.main_thread():
         signal.signal(signal.SIGINT, signal.SIG_IGN)
@@ -260,7 +260,6 @@ class _SigintHeldBack:
 
     def __enter__(self):
         import signal
-        import threading
 
         self.saved = None
         if hasattr(signal, "pthread_sigmask") and threading.current_thread() is threading.main_thread():
@@ -293,8 +292,6 @@ class DaskExecutor(Executor):
 
     def __init__(self, workers: int = 1, address: str | None = None, retries: int = DASK_TASK_RETRIES,
                  connect_timeout: float | None = None) -> None:
-        from gi_bench.errors import UsageError
-
         if workers < 1:
             raise ValueError("workers must be >= 1")
         if address is not None:
@@ -327,8 +324,6 @@ class DaskExecutor(Executor):
     def _connect(self, distributed):
         import dask
 
-        from gi_bench.errors import GiBenchError
-
         timeout = self.connect_timeout
         if timeout is None:
             timeout = dask.config.get("distributed.comm.timeouts.connect")
@@ -342,11 +337,7 @@ class DaskExecutor(Executor):
             ) from None
 
     def _start_local_cluster(self, distributed) -> None:
-        import logging
-
         import dask
-
-        from gi_bench.errors import GiBenchError
 
         one = {name: "1" for name in THREAD_ENV_VARS}
         one[RENDER_THREADS_ENV] = str(render_threads(self.workers))
@@ -399,8 +390,6 @@ class DaskExecutor(Executor):
 
     def _result(self, distributed, fut):
         import dask
-
-        from gi_bench.errors import GiBenchError
 
         try:
             return fut.result()

@@ -73,16 +73,24 @@ from gi_bench.files import (
     new_token,
     sha256_file,
 )
+from gi_bench.generators.indoor import generate_scene, scene_rng, scene_seed_sequence
+from gi_bench.generators.presets import UnknownPresetError, get_preset
 from gi_bench.pipeline.executors import EXECUTORS, check_dask_address, make_executor, parent_alive
 from gi_bench.pipeline.views import (
     ViewSettings,
+    render_scene_views,
     summarize_views,
     view_meta,
     view_rows,
     view_timings,
 )
+from gi_bench.points import sample_query_points, sample_scene_points
 from gi_bench.progress import Progress, auto_progress
 from gi_bench.render.backend import RENDER_DEVICES, set_render_device
+from gi_bench.render.ground_truth import ReferenceSettings, query_ground_truth
+from gi_bench.render.mitsuba_scene import needs_centring, to_mitsuba
+from gi_bench.render.views import place_cameras
+from gi_bench.scene import LIGHT_KINDS
 from gi_bench.timestamps import utc_now
 
 # How often (seconds) run.json is rewritten while scenes complete, so that a killed run
@@ -110,8 +118,6 @@ class GenerateConfig:
 
     def validate(self) -> list[str]:
         """Every problem of the arguments, each as "problem; fix". Touches no file."""
-        from gi_bench.generators.presets import UnknownPresetError, get_preset
-
         problems: list[str] = []
         preset = None
         try:
@@ -163,8 +169,6 @@ class PlannedScene:
 
 def plan_scenes(config: GenerateConfig) -> tuple[Any, list[PlannedScene]]:
     """(preset, scenes in split order) of a valid config; UsageError listing every problem."""
-    from gi_bench.generators.presets import get_preset
-
     problems = config.validate()
     if problems:
         raise UsageError(" / ".join(problems))
@@ -207,8 +211,6 @@ def scene_meta_from(scene, preset, seed: int, split: str, index: int, scene_poin
                     views: list[dict] | None = None) -> SceneMeta:
     """The content statistics of one generated scene."""
     import numpy as np
-
-    from gi_bench.scene import LIGHT_KINDS
 
     lo, hi = scene.bounds()
     lights = {kind: 0 for kind in LIGHT_KINDS}
@@ -259,9 +261,6 @@ def scene_meta_from(scene, preset, seed: int, split: str, index: int, scene_poin
 
 def _references(scene, preset, seed: int, index: int, queries):
     """Mitsuba ground truth of the query points, with the preset's reference settings."""
-    from gi_bench.generators.indoor import scene_seed_sequence
-    from gi_bench.render.ground_truth import ReferenceSettings, query_ground_truth
-
     render_seed = int(scene_seed_sequence(preset.name, seed, index, "references").generate_state(1)[0])
     settings = ReferenceSettings(target_rel_error=preset.reference_target_rel_error,
                                  min_spp=preset.reference_min_spp, max_spp=preset.reference_max_spp,
@@ -293,11 +292,6 @@ def _views(scene, preset, seed: int, index: int) -> tuple[list, str | None]:
     """
     import numpy as np
 
-    from gi_bench.generators.indoor import scene_rng, scene_seed_sequence
-    from gi_bench.pipeline.views import render_scene_views
-    from gi_bench.render.mitsuba_scene import needs_centring, to_mitsuba
-    from gi_bench.render.views import place_cameras
-
     settings = view_settings(preset)
     if settings.views == 0:
         return [], None
@@ -318,10 +312,7 @@ def generate_scene_task(config: GenerateConfig, split: str, index: int) -> Scene
     """
     import numpy as np
 
-    from gi_bench.generators.indoor import generate_scene, scene_rng
-    from gi_bench.generators.presets import get_preset
     from gi_bench.pipeline.scene_folder import SceneContent, SurfaceReferences, write_scene_files
-    from gi_bench.points import sample_query_points, sample_scene_points
 
     t0 = time.perf_counter()
     started = utc_now()

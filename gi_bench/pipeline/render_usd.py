@@ -68,6 +68,7 @@ from __future__ import annotations
 
 import dataclasses
 import errno
+import json
 import os
 import socket
 import sys
@@ -105,8 +106,16 @@ from gi_bench.files import (
     new_token,
     sha256_file,
 )
+from gi_bench.pipeline.views import ViewSettings, render_scene_views, view_meta, view_rows, view_timings
+from gi_bench.points import sample_query_points, sample_scene_points
 from gi_bench.render.backend import RENDER_DEVICES, load_mitsuba, set_render_device
+from gi_bench.render.estimator import PROBE_OFFSET
+from gi_bench.render.ground_truth import ReferenceSettings, query_ground_truth
+from gi_bench.render.mitsuba_scene import ConversionWarning, needs_centring, to_mitsuba
+from gi_bench.render.views import place_cameras
+from gi_bench.scene import LIGHT_KINDS
 from gi_bench.timestamps import utc_now
+from gi_bench.usd import UsdReadWarning, read_usd
 
 DEFAULT_NUM_QUERIES = 65536
 DEFAULT_SCENE_POINTS = 20000
@@ -382,8 +391,6 @@ class SurfaceLookup:
 def lookup_surfaces(converted, scene, points: np.ndarray, normals: np.ndarray,
                     batch: int = 1 << 20) -> SurfaceLookup:
     """Cast the probe ray of every query into `converted` (a `MitsubaScene` of `scene`)."""
-    from gi_bench.render.estimator import PROBE_OFFSET
-
     mi, dr, _ = load_mitsuba()
     p = np.asarray(points, np.float64)
     n = np.asarray(normals, np.float64)
@@ -450,8 +457,6 @@ class RenderedSceneMeta:
 
     @classmethod
     def from_json(cls, text: str, source: str = META_NAME) -> RenderedSceneMeta:
-        import json
-
         try:
             data = json.loads(text)
         except json.JSONDecodeError as exc:
@@ -637,9 +642,6 @@ def _check_inputs(config: RenderConfig) -> QueryFile | None:
 
 def _read_and_convert(config: RenderConfig, warn: Callable[[str], None], stages: _Stages) -> _Inputs:
     """Read the USD stage into a `Scene` and convert it to Mitsuba, passing on every warning."""
-    from gi_bench.render.mitsuba_scene import ConversionWarning, needs_centring, to_mitsuba
-    from gi_bench.usd import UsdReadWarning, read_usd
-
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", UsdReadWarning)  # reported from the scene's metadata below
         scene = read_usd(config.scene)
@@ -662,8 +664,6 @@ def _read_and_convert(config: RenderConfig, warn: Callable[[str], None], stages:
 
 
 def _scene_points(config: RenderConfig, scene):
-    from gi_bench.points import sample_scene_points
-
     try:
         return sample_scene_points(scene, config.scene_points, purpose_rng(config.seed, PURPOSE_SCENE_POINTS))
     except ValueError as exc:
@@ -673,8 +673,6 @@ def _scene_points(config: RenderConfig, scene):
 def _queries(config: RenderConfig, inputs: _Inputs, qfile: QueryFile | None) -> _Queries:
     """Sample the query points on the Lambertian meshes (or take the file's) and look up the surfaces under
     them; a file without albedo columns takes the scene's."""
-    from gi_bench.points import sample_query_points
-
     scene = inputs.scene
     sampled = None
     if qfile is None:
@@ -703,9 +701,6 @@ def _queries(config: RenderConfig, inputs: _Inputs, qfile: QueryFile | None) -> 
 def _surface_references(config: RenderConfig, scene, queries: _Queries, from_file: bool) -> _References:
     """Render the references of the non-glossy queries; drop what the probe check rejects (counted per
     reason). Refuses a run where no query is left."""
-    from gi_bench.render.ground_truth import ReferenceSettings, query_ground_truth
-    from gi_bench.render.mitsuba_scene import ConversionWarning
-
     values, surfaces = queries.values, queries.surfaces
     # Queries on glossy surfaces cannot be rendered by the probe estimator: drop them first.
     render_mask = ~surfaces.glossy
@@ -741,9 +736,6 @@ def _surface_references(config: RenderConfig, scene, queries: _Queries, from_fil
 def _views(config: RenderConfig, inputs: _Inputs, query_id: np.ndarray):
     """Place the cameras and render the views at the references' settings, with seeds of their own; their
     raster rows follow the surface queries' ids. Returns (view results, `ViewRows`)."""
-    from gi_bench.pipeline.views import ViewSettings, render_scene_views, view_rows
-    from gi_bench.render.views import place_cameras
-
     views: list = []
     if config.views > 0:
         try:
@@ -795,9 +787,6 @@ def _queries_meta(queries: _Queries, refs: _References, qfile: QueryFile | None)
 def _scene_meta(config: RenderConfig, inputs: _Inputs, scene_points, queries_meta: dict, stats: dict,
                 files: dict[str, FileRecord], views: list, rows) -> RenderedSceneMeta:
     """The folder's meta.json (content statistics only)."""
-    from gi_bench.pipeline.views import view_meta
-    from gi_bench.scene import LIGHT_KINDS
-
     scene = inputs.scene
     sp_source = np.asarray(scene_points.source)
     sp_stats = PointStats(count=len(scene_points), drawn=int(scene_points.drawn), rejected=int(scene_points.rejected),
@@ -862,7 +851,6 @@ def render_usd(config: RenderConfig, warn: Callable[[str], None] | None = None) 
     scene without emitters (unless ``allow_dark``) or an existing folder; nothing is written
     then."""
     from gi_bench.pipeline.scene_folder import SceneContent, SurfaceReferences, write_scene_files
-    from gi_bench.pipeline.views import view_timings
 
     warn = warn or _stderr_warning
     started = utc_now()

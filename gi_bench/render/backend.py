@@ -25,6 +25,7 @@ import sys
 from dataclasses import asdict, dataclass
 
 from gi_bench.errors import GiBenchError
+from gi_bench.machine import cpu_name
 
 MIN_LLVM = 16
 FIX_HINT = ("install an LLVM >= 16 that Dr.Jit can load: 'pip install karellen-llvm-core' (into this "
@@ -94,8 +95,6 @@ class BackendInfo:
 
 
 def _cpu_name() -> str:
-    from gi_bench.machine import cpu_name
-
     return cpu_name()
 
 

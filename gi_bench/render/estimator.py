@@ -19,6 +19,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from gi_bench.render.backend import load_mitsuba
+from gi_bench.render.mitsuba_scene import MitsubaScene
 
 REJECT_REASONS: tuple[str, ...] = ("ok", "occluded", "back_facing", "black", "missed", "glossy")
 REJECT_OK, REJECT_OCCLUDED, REJECT_BACK_FACING, REJECT_BLACK, REJECT_MISSED, REJECT_GLOSSY = range(6)
@@ -331,7 +332,6 @@ def estimate_irradiance(mi_scene, points: np.ndarray, normals: np.ndarray, *, ta
         if value not in allowed:
             raise ValueError(f"{name} must be one of {', '.join(map(repr, allowed))}, got {value!r}")
     p, n = _check_inputs(points, normals)
-    from gi_bench.render.mitsuba_scene import MitsubaScene
 
     if isinstance(mi_scene, MitsubaScene):
         p = mi_scene.to_local(p)

@@ -15,6 +15,8 @@ from dataclasses import asdict, dataclass, field
 
 import numpy as np
 
+from gi_bench.render.estimator import REJECT_REASONS, estimate_irradiance
+from gi_bench.render.mitsuba_scene import FAR_FROM_ORIGIN, _reach, to_mitsuba
 from gi_bench.scene import Scene
 
 LUMINANCE = np.array([0.2126, 0.7152, 0.0722])
@@ -59,9 +61,6 @@ def _relative_error(irradiance: np.ndarray, stderr: np.ndarray) -> np.ndarray:
 
 def query_ground_truth(scene: Scene, queries: np.ndarray, settings: ReferenceSettings) -> QueryGroundTruth:
     """Reference irradiance at query points ([M, 9] or at least [M, 6]: position, normal)."""
-    from gi_bench.render.estimator import REJECT_REASONS, estimate_irradiance
-    from gi_bench.render.mitsuba_scene import FAR_FROM_ORIGIN, _reach, to_mitsuba
-
     # Far from the origin Mitsuba's ray offsets grow with |p| and bias the references (stress axis
     # units_and_offset): render such a scene in a scene-centred frame. Near the origin nothing changes.
     far = _reach(scene) > FAR_FROM_ORIGIN

@@ -46,6 +46,9 @@ from typing import Any
 
 import numpy as np
 
+from gi_bench.render.backend import load_mitsuba
+from gi_bench.render.estimator import REJECT_REASONS, estimate_irradiance
+from gi_bench.render.mitsuba_scene import MitsubaScene, to_mitsuba
 from gi_bench.scene import Ball, Box, Camera, Cylinder, Room, Scene
 
 PIXEL_CLASSES: tuple[str, ...] = ("miss", "query", "light", "back_face", "rejected", "non_lambertian")
@@ -418,8 +421,6 @@ class _Hits:
 
 
 def _primary_hits(converted, origin: np.ndarray, dirs: np.ndarray) -> _Hits:
-    from gi_bench.render.backend import load_mitsuba
-
     mi, dr, _ = load_mitsuba()
     scene = converted.mi_scene
 
@@ -513,8 +514,6 @@ def _derived_seed(seed: int, purpose: int) -> int:
 def render_path_traced(converted, camera: Camera, width: int, height: int, spp: int, seed: int = 0
                        ) -> tuple[np.ndarray, float]:
     """([H, W, 3] float32, wall seconds) of ``mi.render`` (path, max_depth -1, independent, box filter)."""
-    from gi_bench.render.backend import load_mitsuba
-
     mi, dr, _ = load_mitsuba()
     camera_frame(camera)  # validates
     frame = np.asarray(getattr(converted, "origin", np.zeros(3)), np.float64)  # scene-centred conversions
@@ -548,9 +547,6 @@ def render_view(scene_or_converted, camera: Camera, width: int, height: int, *, 
     pt_spp: samples per pixel of the conventional image (0: skip it). Its sampler seed is
         derived from `seed`.
     """
-    from gi_bench.render.estimator import REJECT_REASONS, estimate_irradiance
-    from gi_bench.render.mitsuba_scene import MitsubaScene, to_mitsuba
-
     if not isinstance(view_id, str) or not _VIEW_ID_RE.match(view_id):
         raise ValueError(f"view_id must be a file-name-safe string ([A-Za-z0-9_.-], not starting with '.'), "
                          f"got {view_id!r}")

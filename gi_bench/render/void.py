@@ -20,6 +20,9 @@ import math
 
 import numpy as np
 
+from gi_bench.render.backend import load_mitsuba
+from gi_bench.render.estimator import PROBE_OFFSET
+
 RAYS = 32
 DROP_OPEN = "open"
 
@@ -41,9 +44,6 @@ def _frames(n: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 def faces_void(mi_scene, points: np.ndarray, normals: np.ndarray, rays: int = RAYS) -> np.ndarray:
     """[M] bool: every one of `rays` rays from the point's probe origin over its hemisphere hits nothing."""
-    from gi_bench.render.backend import load_mitsuba
-    from gi_bench.render.estimator import PROBE_OFFSET
-
     p = np.asarray(points, np.float64).reshape(-1, 3)
     if len(p) == 0:
         return np.zeros(0, bool)

@@ -47,6 +47,7 @@ from typing import Any
 
 import numpy as np
 
+from gi_bench import __version__
 from gi_bench.errors import UsageError
 from gi_bench.scene import Ball, Box, Camera, Cylinder, Light, Material, Mesh, Scene
 
@@ -242,8 +243,6 @@ def _solid_to_dict(solid: Any) -> dict:
 
 
 def _layer_data(scene: Scene, provenance: dict) -> dict:
-    from gi_bench import __version__
-
     scene_data = {
         "rooms": [dataclasses.asdict(r) for r in scene.rooms],
         "openings": [dataclasses.asdict(o) for o in scene.openings],

@@ -1,4 +1,4 @@
-"""The ``model_numerics`` and ``metrics`` stress axes (issue 6): well-formed checks, all passing on the shipped
+"""The ``model_numerics`` and ``metrics`` stress axes: well-formed checks, all passing on the shipped
 models (or the tiny presets), able to fail on a broken model or metric, plus regression tests of the bugs found."""
 
 from __future__ import annotations

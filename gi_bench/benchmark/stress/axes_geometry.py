@@ -43,6 +43,8 @@ from pathlib import Path
 import numpy as np
 
 from gi_bench.benchmark.stress.checks import Check, StressContext, check
+from gi_bench.dataset.align import align_query_ids
+from gi_bench.pipeline.render_usd import RenderConfig, render_usd
 
 AXIS = "degenerate_geometry"
 ROOM = (4.0, 3.0, 2.5)
@@ -155,9 +157,7 @@ def fixed_queries(path: Path, per_face: int, rng: np.random.Generator) -> Path:
 
 
 def _render(ctx: StressContext, usd: Path, name: str, queries: Path | None, n_sampled: int):
-    from gi_bench.dataset.align import align_query_ids
     from gi_bench.dataset.io import read_ground_truth, read_queries
-    from gi_bench.pipeline.render_usd import RenderConfig, render_usd
 
     out = ctx.scratch / "geometry" / name
     report = render_usd(RenderConfig(scene=usd, out=out, queries_file=queries,

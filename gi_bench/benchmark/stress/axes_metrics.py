@@ -27,6 +27,7 @@ from collections.abc import Iterable
 
 import numpy as np
 
+from gi_bench import metrics
 from gi_bench.benchmark.stress.checks import Check, StressContext, check
 
 AXIS = "metrics"
@@ -61,23 +62,19 @@ def _aggregate_check(case: str, result: dict) -> Check:
 
 
 def _zero_reference_checks(ctx, gt, view) -> Iterable[Check]:
-    from gi_bench.metrics import MetricInputError, aggregate_queries, score_queries, score_view
-
     zero = np.zeros_like(gt)
-    yield from _value_checks("all-zero reference, pred 0", score_queries(zero, zero), {"psnr_log1p": math.inf})
-    yield from _value_checks("all-zero reference, pred > 0", score_queries(gt, zero), {"psnr_log1p": -math.inf})
-    result = aggregate_queries({"black-exact": (zero, zero, zero), "black-lit": (gt, zero, zero)}, seed=ctx.seed,
-                               draws=4)
+    yield from _value_checks("all-zero reference, pred 0", metrics.score_queries(zero, zero), {"psnr_log1p": math.inf})
+    yield from _value_checks("all-zero reference, pred > 0", metrics.score_queries(gt, zero), {"psnr_log1p": -math.inf})
+    result = metrics.aggregate_queries({"black-exact": (zero, zero, zero), "black-lit": (gt, zero, zero)},
+                                       seed=ctx.seed, draws=4)
     yield _aggregate_check("all-zero reference (aggregate_queries)", result)
     zview = np.zeros_like(view)
-    values, absent = score_view(zview, zview)
+    values, absent = metrics.score_view(zview, zview)
     yield from _value_checks("all-zero view, pred 0", values, {"psnr_tonemapped": math.inf})
     for name in ("psnr_tonemapped", "ssim_tonemapped", "hdr_flip"):
-        from gi_bench.metrics import IMAGE_METRICS
-
         try:
-            value = IMAGE_METRICS[name].function(view, zview)
-        except MetricInputError as exc:
+            value = metrics.IMAGE_METRICS[name].function(view, zview)
+        except metrics.MetricInputError as exc:
             yield check(AXIS, "all-zero view, pred > 0", f"metric:{name}", "metric value or a documented refusal",
                         None, passed=name == "hdr_flip", note=f"MetricInputError: {str(exc)[:160]}")
         else:
@@ -85,28 +82,24 @@ def _zero_reference_checks(ctx, gt, view) -> Iterable[Check]:
 
 
 def _huge_checks(ctx, gt, view) -> Iterable[Check]:
-    from gi_bench.metrics import IMAGE_METRICS, aggregate_queries, aggregate_views, score_queries, score_view
-
     for value in (0.0, *HUGE):
         label = f"pred {value:g}"
         pred = np.full(gt.shape, value, dtype=np.float32)
-        yield from _value_checks(label, score_queries(pred, gt))
+        yield from _value_checks(label, metrics.score_queries(pred, gt))
         yield _aggregate_check(f"{label} (aggregate_queries)",
-                               aggregate_queries({"s": (pred, gt, 0.01 * gt)}, seed=ctx.seed, draws=4))
+                               metrics.aggregate_queries({"s": (pred, gt, 0.01 * gt)}, seed=ctx.seed, draws=4))
         vpred = np.full(view.shape, value, dtype=np.float32)
-        values, _ = score_view(vpred, view)
+        values, _ = metrics.score_view(vpred, view)
         yield from _value_checks(f"{label} (view)", values)
-        yield _aggregate_check(f"{label} (aggregate_views)", aggregate_views({"s": {"v": (vpred, view, None)}}))
+        yield _aggregate_check(f"{label} (aggregate_views)", metrics.aggregate_views({"s": {"v": (vpred, view, None)}}))
         if value:
             dim = view * 1e-4
             yield from _value_checks(f"{label} (view, dim reference)",
-                                     {"hdr_flip": IMAGE_METRICS["hdr_flip"].function(vpred, dim)})
+                                     {"hdr_flip": metrics.IMAGE_METRICS["hdr_flip"].function(vpred, dim)})
 
 
 def _single_pixel_checks(view) -> Iterable[Check]:
-    from gi_bench.metrics import score_view
-
-    values, absent = score_view(view[:1, :1] * 1.5, view[:1, :1])
+    values, absent = metrics.score_view(view[:1, :1] * 1.5, view[:1, :1])
     reason = absent.get("ssim_tonemapped")
     yield check(AXIS, "1x1 view", "metric:ssim_tonemapped", "reported absent with a reason", None,
                 passed=reason is not None and "ssim_tonemapped" not in values, note=reason or "not reported absent")
@@ -114,10 +107,8 @@ def _single_pixel_checks(view) -> Iterable[Check]:
 
 
 def _scale_checks(gt) -> Iterable[Check]:
-    from gi_bench.metrics import relmse, smape
-
     scales = [10.0 ** k for k in SCALE_DECADES]
-    rel = [relmse(1.1 * s * gt, s * gt) for s in scales]
+    rel = [metrics.relmse(1.1 * s * gt, s * gt) for s in scales]
     finite = all(math.isfinite(v) for v in rel)
     drops = [max(0.0, a - b) / max(a, 1e-300) for a, b in zip(rel, rel[1:], strict=False)]
     listed = ", ".join(f"1e{k:+d}: {v:.3g}" for k, v in zip(SCALE_DECADES, rel, strict=True))
@@ -126,30 +117,28 @@ def _scale_checks(gt) -> Iterable[Check]:
     limit = (1.1 - 1.0) ** 2
     yield check(AXIS, "relmse over 10 decades", "metric:relmse", "|relmse(1e6) - 0.01| / 0.01 (bright limit)",
                 abs(rel[-1] - limit) / limit, BRIGHT_LIMIT_RTOL, finite=finite)
-    sm = [smape(1.1 * s * gt, s * gt) for s in scales]
+    sm = [metrics.smape(1.1 * s * gt, s * gt) for s in scales]
     spread = (max(sm) - min(sm)) / max(sm)
     yield check(AXIS, "smape over 10 decades", "metric:smape", "relative spread over scales (scale-invariant)",
                 spread, MONOTONE_RTOL, finite=all(math.isfinite(v) for v in sm), note=f"smape {sm[0]:.6g}")
 
 
 def _nan_checks(ctx, gt, view) -> Iterable[Check]:
-    from gi_bench.metrics import MetricInputError, aggregate_queries, noise_floors, score_queries, score_view
-
     bad = gt.copy()
     bad[3, 1] = np.nan
     bad_view = view.copy()
     bad_view[2, 2, 0] = np.nan
     calls = {
-        "score_queries": lambda: score_queries(gt, bad),
-        "score_view": lambda: score_view(view, bad_view),
-        "noise_floors": lambda: noise_floors(bad, 0.01 * gt, rng=np.random.default_rng(ctx.seed)),
-        "aggregate_queries": lambda: aggregate_queries({"s": (gt, bad, 0.01 * gt)}, seed=ctx.seed, draws=4),
+        "score_queries": lambda: metrics.score_queries(gt, bad),
+        "score_view": lambda: metrics.score_view(view, bad_view),
+        "noise_floors": lambda: metrics.noise_floors(bad, 0.01 * gt, rng=np.random.default_rng(ctx.seed)),
+        "aggregate_queries": lambda: metrics.aggregate_queries({"s": (gt, bad, 0.01 * gt)}, seed=ctx.seed, draws=4),
     }
     for name, call in calls.items():
         quantity = "refuses with MetricInputError"
         try:
             call()
-        except MetricInputError as exc:
+        except metrics.MetricInputError as exc:
             yield check(AXIS, "one NaN in reference", f"metric:{name}", quantity, None, passed=True,
                         note=f"MetricInputError: {str(exc)[:160]}")
         except Exception as exc:  # noqa: BLE001 - the wrong exception is the finding

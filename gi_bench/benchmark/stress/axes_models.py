@@ -42,7 +42,10 @@ import math
 import time
 from collections.abc import Iterable
 
+from gi_bench.baselines.registry import build_model
+from gi_bench.benchmark.scaling import synthetic_scene
 from gi_bench.benchmark.stress.checks import Check, StressContext, check
+from gi_bench.errors import UsageError
 
 AXIS = "model_numerics"
 FORMATS = {"bf16": ("bfloat16", 8), "fp16": ("float16", 11)}  # name -> (torch dtype name, significant bits)
@@ -60,7 +63,6 @@ def stress_models(ctx: StressContext) -> dict:
     models = dict(ctx.models())
     if models:
         return models
-    from gi_bench.baselines.registry import build_model
 
     for name in ("lte", "renderformer"):
         torch.manual_seed(ctx.seed)
@@ -107,7 +109,6 @@ def _run(model, scene, queries):
     import torch
 
     from gi_bench.baselines.common import ModelInputError
-    from gi_bench.errors import UsageError
 
     try:
         with torch.no_grad():
@@ -219,8 +220,6 @@ def _small_n_checks(name, model, scene, queries) -> Iterable[Check]:
 
 
 def _large_n_check(ctx, name, model) -> Check:
-    from gi_bench.benchmark.scaling import synthetic_scene
-
     n = 65536 if ctx.quick else 1_000_000
     capped = ""
     if _is_quadratic(model):
@@ -291,8 +290,6 @@ def _units_checks(name, model, scene, queries, base) -> Iterable[Check]:
 def model_numerics(ctx: StressContext) -> Iterable[Check]:
     """Every case of the module docstring, for every model of `stress_models(ctx)`."""
     import torch
-
-    from gi_bench.benchmark.scaling import synthetic_scene
 
     n, m = _sizes(ctx)
     scene, queries = synthetic_scene(n, m, ctx.seed)

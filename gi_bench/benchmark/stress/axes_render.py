@@ -70,7 +70,14 @@ from collections.abc import Callable, Iterator
 import numpy as np
 
 from gi_bench.benchmark.stress.checks import Check, StressContext, check
+from gi_bench.generators.indoor import generate_scene
+from gi_bench.points import sample_query_points
+from gi_bench.render.estimator import REJECT_BLACK, estimate_irradiance
+from gi_bench.render.ground_truth import ReferenceSettings, query_ground_truth
+from gi_bench.render.mitsuba_scene import to_mitsuba
 from gi_bench.scene import Light, Material, Mesh, Scene
+from gi_bench.usd.reader import read_usd
+from gi_bench.usd.writer import SCENE_KEY, build_stage
 
 SCALE_EXPONENTS = tuple(range(-4, 7))  # light radiance × 10^k
 Z_MAX = 4.0  # |E − E_exact| ≤ Z_MAX σ + REL_SLACK E_exact
@@ -285,8 +292,6 @@ def write_usd_in_units(scene: Scene, path, meters_per_unit: float) -> None:
     could have written: without gi-bench's own layer data, so the reader's generic path reads it)."""
     from pxr import UsdGeom
 
-    from gi_bench.usd.writer import SCENE_KEY, build_stage
-
     stage = build_stage(in_units(scene, meters_per_unit), {"stress": "units_and_offset"})
     UsdGeom.SetStageMetersPerUnit(stage, meters_per_unit)
     layer = stage.GetRootLayer()
@@ -371,9 +376,6 @@ def _timed(fn: Callable[[], list[Check]]) -> list[Check]:
 
 
 def _estimate(scene_or_converted, p, n, spp: int, seed: int, **kw):
-    from gi_bench.render.estimator import estimate_irradiance
-    from gi_bench.render.mitsuba_scene import to_mitsuba
-
     converted = scene_or_converted  # a Scene (converted here), a MitsubaScene or an mi.Scene (passed through)
     if isinstance(converted, Scene):
         with warnings.catch_warnings():
@@ -461,8 +463,6 @@ def light_scale(ctx: StressContext) -> Iterator[Check]:
 
 @functools.lru_cache(maxsize=2)
 def _tiny_scene(index: int = 0) -> Scene:
-    from gi_bench.generators.indoor import generate_scene
-
     return generate_scene("tiny", 0, index)
 
 
@@ -486,11 +486,6 @@ def _geometry_error(a: Scene, b: Scene) -> tuple[float, str]:
 
 
 def units_and_offset(ctx: StressContext) -> Iterator[Check]:
-    from gi_bench.points import sample_query_points
-    from gi_bench.render.ground_truth import ReferenceSettings, query_ground_truth
-    from gi_bench.render.mitsuba_scene import to_mitsuba
-    from gi_bench.usd.reader import read_usd
-
     axis = "units_and_offset"
     scene = _tiny_scene(0)
     nq = 300 if ctx.quick else 4000
@@ -615,8 +610,6 @@ def extreme_materials_lights(ctx: StressContext) -> Iterator[Check]:
         yield from _timed(furnace)
 
     def albedo_zero() -> list[Check]:
-        from gi_bench.render.estimator import REJECT_BLACK
-
         scene = furnace_scene(0.0, le)
         prod = _estimate(scene, fp, fn, 32, ctx.seed + 4)
         rejected = bool((prod.reject_reason == REJECT_BLACK).all()) and bool((prod.spp == 0).all())

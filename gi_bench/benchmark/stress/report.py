@@ -8,7 +8,9 @@ import math
 from dataclasses import dataclass
 from pathlib import Path
 
+from gi_bench import __version__
 from gi_bench.benchmark.stress.checks import Check
+from gi_bench.files import atomic_write_text
 from gi_bench.machine import cpu_description
 from gi_bench.timestamps import utc_now
 
@@ -100,9 +102,6 @@ def text_table(checks: list[Check]) -> str:
 
 def write_report(report: StressReport, config) -> None:
     """Write stress.json, stress.md and stress.html of `report` (a run of `config`) into ``report.out``."""
-    from gi_bench import __version__
-    from gi_bench.files import atomic_write_text
-
     meta = {"profile": config.profile, "seed": config.seed, "models": list(config.models),
             "created_utc": utc_now(precise=False),
             "machine": cpu_description(),

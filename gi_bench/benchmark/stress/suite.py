@@ -8,11 +8,16 @@ and reports.
 
 from __future__ import annotations
 
+import importlib
+import tempfile
+import time
+import traceback
 from dataclasses import dataclass
 from pathlib import Path
 
 from gi_bench.benchmark.stress.checks import Axis, Check, StressContext, check
 from gi_bench.benchmark.stress.report import REPORT_JSON, StressReport, write_report
+from gi_bench.errors import UsageError
 
 PROFILES = ("quick", "full")
 AXIS_MODULES = ("axes_render", "axes_geometry", "axes_models", "axes_metrics")
@@ -21,8 +26,6 @@ AXIS_MODULES = ("axes_render", "axes_geometry", "axes_models", "axes_metrics")
 def _axes() -> dict[str, Axis]:
     """The registry (explicit: module -> its AXES dict of name -> function), imported lazily so that
     `gi-bench --help` stays fast."""
-    import importlib
-
     axes: dict[str, Axis] = {}
     for name in AXIS_MODULES:
         axes.update(importlib.import_module(f"gi_bench.benchmark.stress.{name}").AXES)
@@ -41,12 +44,6 @@ class StressConfig:
 
 def run_stress(config: StressConfig) -> StressReport:
     """Run the axes of the profile and write the report (see the module docstring)."""
-    import tempfile
-    import time
-    import traceback
-
-    from gi_bench.errors import UsageError
-
     if config.profile not in PROFILES:
         raise UsageError(f"unknown stress profile {config.profile!r}; choose {' or '.join(PROFILES)}")
     registry = _axes()
