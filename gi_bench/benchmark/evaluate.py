@@ -305,10 +305,6 @@ class _OracleRunner(_Runner):
         return {"model": "oracle"}
 
 
-def _sha256(path: Path) -> str:
-    return sha256_file(path)
-
-
 def open_runner(model: str, data: Path, device, constant_value: float = 1.0) -> _Runner:
     """The runner for MODEL (a file path or a built-in name); `UsageError` for anything unusable."""
     if model == "constant":
@@ -325,7 +321,7 @@ def open_runner(model: str, data: Path, device, constant_value: float = 1.0) -> 
     from gi_bench.baselines.export import model_file_kind
 
     kind = model_file_kind(path)
-    digest = _sha256(path)
+    digest = sha256_file(path)
     if kind == "checkpoint":
         return _ModuleRunner(path, device, digest)
     return _ProgramRunner(path, device, digest)

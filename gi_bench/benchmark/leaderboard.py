@@ -52,6 +52,7 @@ from gi_bench.files import (
     new_token,
 )
 from gi_bench.timestamps import utc_now
+from gi_bench.values import nested_get
 
 INDEX_NAME = "index.html"
 ASSETS_NAME = "assets"
@@ -112,14 +113,6 @@ def _score(value: Any) -> float | None:
     if value == "-inf":
         return -math.inf
     return float(value) if _is_number(value) else None
-
-
-def _get(doc: Any, *keys: str) -> Any:
-    for key in keys:
-        if not isinstance(doc, dict):
-            return None
-        doc = doc.get(key)
-    return doc
 
 
 def fmt_value(value: Any) -> str:
@@ -357,12 +350,12 @@ def _cells(entry: _Entry, metric_columns: list[dict]) -> dict:
     for col in metric_columns:
         cells[col["key"]] = mean.get(col["metric"])
     sub = doc.get("submission") if isinstance(doc.get("submission"), dict) else {}
-    for key, value in (("time_per_scene", _get(sub, "seconds_per_scene")),
-                       ("time_per_megaquery", _get(sub, "seconds_per_megaquery")),
-                       ("peak_memory", _get(sub, "timings", "total", "peak_memory_bytes")),
-                       ("parameters", _get(doc, "model", "parameters"))):
+    for key, value in (("time_per_scene", nested_get(sub, "seconds_per_scene")),
+                       ("time_per_megaquery", nested_get(sub, "seconds_per_megaquery")),
+                       ("peak_memory", nested_get(sub, "timings", "total", "peak_memory_bytes")),
+                       ("parameters", nested_get(doc, "model", "parameters"))):
         cells[key] = value if _is_number(value) or value in ("inf", "-inf") else None
-    name = _get(sub, "hardware", "name")
+    name = nested_get(sub, "hardware", "name")
     cells["hardware"] = str(name) if isinstance(name, str) and name else None
     return cells
 
@@ -570,7 +563,7 @@ def _tradeoff_html(info: dict | None) -> str:
         return ""
     parts = ['<section id="tradeoff"><h2>Run time against error</h2>']
     summary = info.get("summary")
-    metric = _get(summary, "metric") if isinstance(summary, dict) else None
+    metric = nested_get(summary, "metric") if isinstance(summary, dict) else None
     metric_label = METRIC_LABELS.get(str(metric), str(metric)) if metric else "error"
     if info["plot"]:
         parts.append(
@@ -937,14 +930,15 @@ def _write_site(site: Path, out: Path, entries: list[_Entry], tradeoff: Path | N
     for entry in entries:
         doc = entry.doc
         sub = doc.get("submission") if isinstance(doc.get("submission"), dict) else {}
-        scene_timings = _get(sub, "timings", "scenes")
+        scene_timings = nested_get(sub, "timings", "scenes")
         rows.append({
             "slug": entry.slug, "label": entry.label, "version": str(doc["model"]["version"]),
             "source": str(entry.path), "model": doc["model"], "cells": _cells(entry, metric_columns),
             "floors": doc["noise_floors"]["mean"], "per_scene": doc["metrics"]["per_scene"],
             "floors_per_scene": doc["noise_floors"]["per_scene"],
             "scene_timings": scene_timings if isinstance(scene_timings, dict) else {},
-            "device": _get(sub, "hardware", "device"), "device_memory": _get(sub, "hardware", "memory_bytes"),
+            "device": nested_get(sub, "hardware", "device"),
+            "device_memory": nested_get(sub, "hardware", "memory_bytes"),
             "absent": doc.get("absent") or {}, "created_utc": doc.get("created_utc"),
             "gi_bench_version": doc.get("gi_bench_version"), "submission_sha256": doc.get("submission_sha256"),
         })

@@ -21,7 +21,6 @@ copies of ``leaderboard_schema/``, a test keeps them so), so an installed gi-ben
 
 from __future__ import annotations
 
-import hashlib
 import json
 import os
 import re
@@ -37,7 +36,8 @@ import numpy as np
 from gi_bench.dataset.layout import QUERIES_NAME, DatasetLayout
 from gi_bench.dataset.manifest import Manifest
 from gi_bench.errors import UsageError
-from gi_bench.files import TEMP_PREFIX, fsync_dir, new_token
+from gi_bench.files import TEMP_PREFIX, fsync_dir, new_token, sha256_file
+from gi_bench.values import is_int, nested_get
 
 SCHEMA_VERSION = "1.0"
 SUBMISSION_KIND = "gi-bench-submission"
@@ -155,26 +155,6 @@ def validate_results_document(doc: Any, source: str = RESULTS_NAME) -> list[Prob
 # --- helpers -------------------------------------------------------------------------------------
 
 
-def _sha256(path: Path) -> str:
-    h = hashlib.sha256()
-    with open(path, "rb") as f:
-        while chunk := f.read(1 << 22):
-            h.update(chunk)
-    return h.hexdigest()
-
-
-def _get(doc: Any, *keys: str) -> Any:
-    for k in keys:
-        if not isinstance(doc, dict):
-            return None
-        doc = doc.get(k)
-    return doc
-
-
-def _is_int(value: Any) -> bool:
-    return isinstance(value, int) and not isinstance(value, bool)
-
-
 def _examples(pairs: list[tuple[str, int]], total: int) -> str:
     shown = ", ".join(f"({s}, {q})" for s, q in pairs[:_EXAMPLES])
     return f"e.g. {shown}" + (", ..." if total > len(pairs[:_EXAMPLES]) else "")
@@ -213,7 +193,7 @@ def _dataset_checks(sub: Any, data_dir: Path, problems: list[Problem]) -> _Datas
         problems.append(Problem("unreadable", f"{str(layout.manifest_path)!r} has no splits object; "
                                               "regenerate the dataset with gi-bench generate"))
         return _DatasetView()
-    ds = _get(sub, "dataset")
+    ds = nested_get(sub, "dataset")
     ds = ds if isinstance(ds, dict) else {}
     version = ds.get("format_version")
     if isinstance(version, str) and version != manifest.format_version:
@@ -222,7 +202,7 @@ def _dataset_checks(sub: Any, data_dir: Path, problems: list[Problem]) -> _Datas
                                                    "predict on the dataset version you submit for"))
     digest = ds.get("manifest_sha256")
     if isinstance(digest, str):
-        actual = _sha256(layout.manifest_path)
+        actual = sha256_file(layout.manifest_path)
         if digest != actual:
             problems.append(Problem("dataset_identity", f"dataset.manifest_sha256 is {digest[:12]}... but "
                                                         f"{str(layout.manifest_path)!r} has sha256 {actual[:12]}...; "
@@ -462,7 +442,7 @@ def _row_checks(codes: np.ndarray, qid: np.ndarray, scene_names: list[str], spli
 
 
 def _timing_checks(sub: Any, scenes: list[str] | None, problems: list[Problem]) -> None:
-    timed = _get(sub, "timings", "scenes")
+    timed = nested_get(sub, "timings", "scenes")
     if not isinstance(timed, dict) or scenes is None:
         return
     lacking = sorted(set(scenes) - set(timed))
@@ -499,11 +479,11 @@ def validate_submission(sub_dir: str | os.PathLike, data_dir: str | os.PathLike 
     else:
         problems.extend(schema_problems(sub, "submission", SUBMISSION_NAME))
 
-    name = _get(sub, "predictions", "file")
+    name = nested_get(sub, "predictions", "file")
     if not (isinstance(name, str) and name and "/" not in name and "\\" not in name and name not in (".", "..")):
         name = DEFAULT_PREDICTIONS_NAME  # the schema problem is reported; still check the default file
     pred_path = sub_dir / name
-    split = _get(sub, "dataset", "split")
+    split = nested_get(sub, "dataset", "split")
     split = split if split in ("train", "val", "test") else None
 
     dataset = _DatasetView()
@@ -524,12 +504,12 @@ def validate_submission(sub_dir: str | os.PathLike, data_dir: str | os.PathLike 
         return problems
 
     with ThreadPoolExecutor(max_workers=1) as pool:  # hashing overlaps reading (hashlib releases the GIL)
-        digest_future = pool.submit(_sha256, pred_path)
+        digest_future = pool.submit(sha256_file, pred_path)
         table, _schema = _read_predictions(pred_path, problems)
         scenes_for_timings = dataset.scenes
         if table is not None:
-            declared_rows = _get(sub, "predictions", "rows")
-            if _is_int(declared_rows) and declared_rows != table.num_rows:
+            declared_rows = nested_get(sub, "predictions", "rows")
+            if is_int(declared_rows) and declared_rows != table.num_rows:
                 problems.append(Problem("row_count", f"predictions.rows is {declared_rows} but the file has "
                                                      f"{table.num_rows} rows; write the file's row count"))
             for c in table.column_names:
@@ -550,7 +530,7 @@ def validate_submission(sub_dir: str | os.PathLike, data_dir: str | os.PathLike 
         except OSError as exc:
             digest = None
             problems.append(Problem("unreadable", f"cannot read {str(pred_path)!r} to hash it ({exc})"))
-    declared = _get(sub, "predictions", "sha256")
+    declared = nested_get(sub, "predictions", "sha256")
     if digest is not None and isinstance(declared, str) and _HEX64.match(declared) and declared != digest:
         problems.append(Problem("hash", f"predictions.sha256 is {declared[:12]}... but {name} has sha256 "
                                         f"{digest[:12]}...; write the sha256 of the file's bytes (sha256sum {name})"))
@@ -636,7 +616,7 @@ def write_predictions(path: str | os.PathLike, scene_ids, query_ids, irradiance)
                        use_dictionary=[SCENE_ID_COLUMN], write_statistics=True, version="2.6")
         with open(tmp, "rb") as f:
             os.fsync(f.fileno())
-        digest = _sha256(tmp)
+        digest = sha256_file(tmp)
         os.replace(tmp, path)
     except BaseException:
         tmp.unlink(missing_ok=True)
@@ -659,10 +639,10 @@ def print_validation(sub_dir: str | os.PathLike, data_dir: str | os.PathLike | N
               f"({_plural(len(problems), 'problem')})", file=sys.stderr)
         return 2
     sub, _ = read_json_document(Path(sub_dir) / SUBMISSION_NAME, SUBMISSION_NAME)
-    rows = _get(sub, "predictions", "rows")
-    scenes = _get(sub, "timings", "scenes") or {}
-    line = (f"gi-bench: OK: {str(sub_dir)!r} is a valid submission: model {_get(sub, 'model', 'name')!r} "
-            f"{_get(sub, 'model', 'version')!r}, split {_get(sub, 'dataset', 'split')!r}, {rows} rows, "
+    rows = nested_get(sub, "predictions", "rows")
+    scenes = nested_get(sub, "timings", "scenes") or {}
+    line = (f"gi-bench: OK: {str(sub_dir)!r} is a valid submission: model {nested_get(sub, 'model', 'name')!r} "
+            f"{nested_get(sub, 'model', 'version')!r}, split {nested_get(sub, 'dataset', 'split')!r}, {rows} rows, "
             f"{_plural(len(scenes), 'scene')}")
     print(line + (f"; {notes[0]}" if notes else ""))
     return 0

@@ -139,12 +139,14 @@ class TradeoffConfig:
 
     def validate(self) -> list[str]:
         """Every problem of the arguments, each as "problem; fix". Touches no file."""
+        from gi_bench.values import is_int  # this module's top level stays standard-library only (CLI start-up)
+
         problems = []
-        if self.max_spp is not None and (not _is_int(self.max_spp) or self.max_spp < 1):
+        if self.max_spp is not None and (not is_int(self.max_spp) or self.max_spp < 1):
             problems.append(f"--max-spp must be an integer >= 1, got {self.max_spp!r}; pass e.g. 256")
-        if not _is_int(self.repeats) or self.repeats < 1:
+        if not is_int(self.repeats) or self.repeats < 1:
             problems.append(f"--repeats must be an integer >= 1, got {self.repeats!r}; pass e.g. 3")
-        if not _is_int(self.seed) or not 0 <= self.seed < 2**63:
+        if not is_int(self.seed) or not 0 <= self.seed < 2**63:
             problems.append(f"--seed must be an integer in [0, 2^63), got {self.seed!r}; pass a non-negative seed")
         if self.pixel_sampling not in PIXEL_SAMPLING:
             problems.append(f"--pt-pixels must be one of {', '.join(PIXEL_SAMPLING)}, got {self.pixel_sampling!r}")
@@ -168,10 +170,6 @@ class TradeoffReport:
     @property
     def models(self) -> dict[str, dict]:
         return self.summary["models"]
-
-
-def _is_int(value: Any) -> bool:
-    return isinstance(value, int) and not isinstance(value, bool)
 
 
 # --- pure functions on the PT curve ---------------------------------------------------------------
@@ -500,7 +498,8 @@ def render_path_traced_centre(converted, camera, width: int, height: int, spp: i
     import numpy as np
 
     from gi_bench.render.backend import load_mitsuba
-    from gi_bench.render.views import PT_MAX_DEPTH, _aligned_f32, pixel_directions
+    from gi_bench.render.estimator import aligned_f32
+    from gi_bench.render.views import PT_MAX_DEPTH, pixel_directions
 
     mi, dr, _ = load_mitsuba()
     pixels = int(width) * int(height)
@@ -509,7 +508,7 @@ def render_path_traced_centre(converted, camera, width: int, height: int, spp: i
     dr.sync_thread()
     start = time.perf_counter()
     dirs = pixel_directions(camera, int(width), int(height))
-    d_all = [mi.Float(_aligned_f32(dirs[:, k])) for k in range(3)]
+    d_all = [mi.Float(aligned_f32(dirs[:, k])) for k in range(3)]
     origin = mi.Point3f(*(dr.opaque(mi.Float, float(v)) for v in converted.to_local(camera.position)))
     total = np.zeros((pixels, 3), np.float64)
     done, pass_index = 0, 0
@@ -564,6 +563,7 @@ class _KernelCounter:
 def _path_tracing_rows(config: TradeoffConfig, scenes: list[_Scene], spps: list[int]) -> tuple[list[dict], dict]:
     import time
 
+    from gi_bench.machine import cpu_description
     from gi_bench.render.backend import load_mitsuba
     from gi_bench.render.mitsuba_scene import needs_centring, to_mitsuba
     from gi_bench.render.views import render_path_traced
@@ -598,15 +598,9 @@ def _path_tracing_rows(config: TradeoffConfig, scenes: list[_Scene], spps: list[
                              "time_s": statistics.median(times), "encoder_s": "", "decoder_s": "",
                              "time_source": "measured", "relmse": rel, "psnr_tonemapped": psnr,
                              "noise_floor_relmse": view.floor, "compiled_kernels": kernels.count})
-    machine = {"cpu": _cpu_name(), "renderer_device": info.device, "variant": info.variant,
+    machine = {"cpu": cpu_description(), "renderer_device": info.device, "variant": info.variant,
                "mitsuba_version": info.mitsuba_version, "threads": info.threads}
     return rows, {"convert_s": convert_s, "machine": machine}
-
-
-def _cpu_name() -> str:
-    from gi_bench.machine import cpu_description
-
-    return cpu_description()
 
 
 # --- aggregation, table, files --------------------------------------------------------------------

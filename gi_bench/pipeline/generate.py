@@ -92,6 +92,7 @@ from gi_bench.render.mitsuba_scene import needs_centring, to_mitsuba
 from gi_bench.render.views import place_cameras
 from gi_bench.scene import LIGHT_KINDS
 from gi_bench.timestamps import utc_now
+from gi_bench.values import is_int
 
 # How often (seconds) run.json is rewritten while scenes complete, so that a killed run
 # still leaves most of its timings behind without rewriting the log once per scene.
@@ -124,16 +125,16 @@ class GenerateConfig:
             preset = get_preset(self.preset)
         except UnknownPresetError as exc:
             problems.append(str(exc))
-        if self.num_scenes is not None and (not _is_int(self.num_scenes) or self.num_scenes < 1):
+        if self.num_scenes is not None and (not is_int(self.num_scenes) or self.num_scenes < 1):
             problems.append(f"--num-scenes must be at least 1, got {self.num_scenes!r}; pass a positive count")
         elif preset is not None:
             try:
                 preset.scene_indices(self.resolved_num_scenes(preset))
             except ValueError as exc:
                 problems.append(f"{exc}; pass a smaller --num-scenes")
-        if not _is_int(self.seed) or self.seed < 0:
+        if not is_int(self.seed) or self.seed < 0:
             problems.append(f"--seed must be an integer >= 0, got {self.seed!r}; pass a non-negative seed")
-        if not _is_int(self.workers) or self.workers < 1:
+        if not is_int(self.workers) or self.workers < 1:
             problems.append(f"--workers must be at least 1, got {self.workers!r}; pass a positive count")
         if self.render_device not in RENDER_DEVICES:
             problems.append(f"unknown render device {self.render_device!r}; choose one of: {', '.join(RENDER_DEVICES)}")
@@ -154,10 +155,6 @@ class GenerateConfig:
 
     def resolved_num_scenes(self, preset) -> int:
         return preset.num_scenes if self.num_scenes is None else int(self.num_scenes)
-
-
-def _is_int(value: Any) -> bool:
-    return isinstance(value, int) and not isinstance(value, bool)
 
 
 @dataclass(frozen=True)

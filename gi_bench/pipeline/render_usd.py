@@ -116,6 +116,7 @@ from gi_bench.render.views import place_cameras
 from gi_bench.scene import LIGHT_KINDS
 from gi_bench.timestamps import utc_now
 from gi_bench.usd import UsdReadWarning, read_usd
+from gi_bench.values import is_integer, is_real
 
 DEFAULT_NUM_QUERIES = 65536
 DEFAULT_SCENE_POINTS = 20000
@@ -146,14 +147,6 @@ POSITION_COLUMNS: tuple[str, ...] = ("x", "y", "z", "nx", "ny", "nz")
 ALBEDO_COLUMNS: tuple[str, ...] = ("albedo_r", "albedo_g", "albedo_b")
 
 DROP_GLOSSY = "glossy"
-
-
-def _is_int(value: Any) -> bool:
-    return isinstance(value, (int, np.integer)) and not isinstance(value, (bool, np.bool_))
-
-
-def _is_number(value: Any) -> bool:
-    return isinstance(value, (int, float, np.integer, np.floating)) and not isinstance(value, (bool, np.bool_))
 
 
 @dataclass(frozen=True)
@@ -195,38 +188,38 @@ class RenderConfig:
         problems: list[str] = []
         if self.num_queries is not None and self.queries_file is not None:
             problems.append("--num-queries and --queries exclude each other; pass one of them")
-        if self.num_queries is not None and (not _is_int(self.num_queries)
+        if self.num_queries is not None and (not is_integer(self.num_queries)
                                              or not 1 <= self.num_queries <= MAX_QUERIES):
             problems.append(f"--num-queries must be an integer in [1, {MAX_QUERIES}], got {self.num_queries!r}; "
                             "pass a positive count")
-        if not _is_int(self.scene_points) or self.scene_points < 1:
+        if not is_integer(self.scene_points) or self.scene_points < 1:
             problems.append(f"--scene-points must be an integer >= 1, got {self.scene_points!r}; "
                             "pass a positive count")
-        if not _is_number(self.target_rel_error) or not 0 < self.target_rel_error < 1:
+        if not is_real(self.target_rel_error) or not 0 < self.target_rel_error < 1:
             problems.append(f"--target-rel-error must be in (0, 1), got {self.target_rel_error!r}; "
                             "pass e.g. 0.02 for 2 %")
-        if not _is_int(self.min_spp) or self.min_spp < 2:
+        if not is_integer(self.min_spp) or self.min_spp < 2:
             problems.append(f"--min-spp must be an integer >= 2 (a standard error needs two samples), "
                             f"got {self.min_spp!r}; pass 2 or more")
-        if not _is_int(self.max_spp) or self.max_spp < 2:
+        if not is_integer(self.max_spp) or self.max_spp < 2:
             problems.append(f"--max-spp must be an integer >= 2, got {self.max_spp!r}; pass 2 or more")
-        elif _is_int(self.min_spp) and self.max_spp < self.min_spp:
+        elif is_integer(self.min_spp) and self.max_spp < self.min_spp:
             problems.append(f"--max-spp ({self.max_spp}) is below --min-spp ({self.min_spp}); "
                             "raise --max-spp or lower --min-spp")
-        if not _is_int(self.seed) or not 0 <= self.seed < 2**63:
+        if not is_integer(self.seed) or not 0 <= self.seed < 2**63:
             problems.append(f"--seed must be an integer in [0, 2^63), got {self.seed!r}; pass a non-negative seed")
         if not str(self.out) or str(self.out) == ".":
             problems.append("--out must name the folder to create; pass a new folder path")
         if self.render_device not in RENDER_DEVICES:
             problems.append(f"--render-device must be one of {', '.join(RENDER_DEVICES)}, got {self.render_device!r}; "
                             "pass one of them")
-        if not _is_int(self.views) or not 0 <= self.views <= MAX_VIEWS:
+        if not is_integer(self.views) or not 0 <= self.views <= MAX_VIEWS:
             problems.append(f"--views must be an integer in [0, {MAX_VIEWS}], got {self.views!r}; pass e.g. 1")
-        if not (_is_int(self.width) and _is_int(self.height) and 1 <= self.width <= 8192
+        if not (is_integer(self.width) and is_integer(self.height) and 1 <= self.width <= 8192
                 and 1 <= self.height <= 8192):
             problems.append(f"--resolution must be WxH with 1 <= W, H <= 8192, got {self.width!r}x{self.height!r}; "
                             "pass e.g. 256x256")
-        if not _is_int(self.pt_spp) or self.pt_spp < 0:
+        if not is_integer(self.pt_spp) or self.pt_spp < 0:
             problems.append(f"--pt-spp must be an integer >= 0, got {self.pt_spp!r}; pass e.g. 64 (0 skips the image)")
         return problems
 

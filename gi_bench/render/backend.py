@@ -94,10 +94,6 @@ class BackendInfo:
         return asdict(self)
 
 
-def _cpu_name() -> str:
-    return cpu_name()
-
-
 # what `load_mitsuba()` picks: "auto" (CUDA when usable, else LLVM), "cpu" (the LLVM variant)
 # or "cuda" (fail if there is none); the CLI's --render-device, set through `set_render_device`
 RENDER_DEVICES = ("auto", "cpu", "cuda")
@@ -173,7 +169,7 @@ def _load(device: str):
         if not dr.has_backend(dr.JitBackend.LLVM):
             raise RenderBackendError(f"Mitsuba's LLVM backend cannot start with {path} ({source}); {FIX_HINT}")
         mi.set_variant("llvm_ad_rgb")
-        device = f"cpu: {_cpu_name()}"
+        device = f"cpu: {cpu_name()}"
     wanted = os.environ.get("GI_BENCH_RENDER_THREADS")  # set by gi-bench's executors for their workers
     if wanted and wanted.isdigit() and int(wanted) > 0 and hasattr(dr, "set_thread_count"):
         dr.set_thread_count(int(wanted))

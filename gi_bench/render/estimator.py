@@ -68,7 +68,7 @@ def _launch_seed(seed: int, launch: int) -> int:
     return int(np.random.SeedSequence([seed & 0xFFFFFFFF, seed >> 32, launch]).generate_state(1, np.uint32)[0])
 
 
-def _aligned_f32(a: np.ndarray) -> np.ndarray:
+def aligned_f32(a: np.ndarray) -> np.ndarray:
     """Contiguous float32 copy at a 64-byte boundary. Dr.Jit reads numpy input in place and
     marks the load's alignment in the kernel, so buffers of varying alignment would compile one
     kernel per alignment."""
@@ -115,7 +115,7 @@ class _Tracer:
         # reading one would differ from the one reading a buffer (a launch of one point).
         if len(a) == 1:
             a = np.concatenate([a, a])
-        return cls(*(self.mi.Float(_aligned_f32(a[:, k])) for k in range(3)))
+        return cls(*(self.mi.Float(aligned_f32(a[:, k])) for k in range(3)))
 
     def probe(self, p: np.ndarray, n: np.ndarray):
         """Probe check of B points: (reason [B] uint8, Le [B,3], rho [B,3], lambertian [B] bool).

@@ -47,7 +47,7 @@ from typing import Any
 import numpy as np
 
 from gi_bench.render.backend import load_mitsuba
-from gi_bench.render.estimator import REJECT_REASONS, estimate_irradiance
+from gi_bench.render.estimator import REJECT_REASONS, aligned_f32, estimate_irradiance
 from gi_bench.render.mitsuba_scene import MitsubaScene, to_mitsuba
 from gi_bench.scene import Ball, Box, Camera, Cylinder, Room, Scene
 
@@ -399,15 +399,6 @@ def pixel_directions(camera: Camera, width: int, height: int) -> np.ndarray:
     return d.reshape(-1, 3)
 
 
-def _aligned_f32(a: np.ndarray) -> np.ndarray:
-    """Contiguous float32 copy at a 64-byte boundary (alignment is baked into Dr.Jit kernels)."""
-    buf = np.empty(a.size + 16, np.float32)
-    start = (-buf.ctypes.data % 64) // 4
-    out = buf[start:start + a.size]
-    out[:] = a
-    return out
-
-
 @dataclass
 class _Hits:
     valid: np.ndarray  # [N] bool
@@ -425,7 +416,7 @@ def _primary_hits(converted, origin: np.ndarray, dirs: np.ndarray) -> _Hits:
     scene = converted.mi_scene
 
     def vec(cls, a):
-        return cls(*(mi.Float(_aligned_f32(a[:, k])) for k in range(3)))
+        return cls(*(mi.Float(aligned_f32(a[:, k])) for k in range(3)))
 
     frame = np.asarray(getattr(converted, "origin", np.zeros(3)), np.float64)  # a scene-centred conversion's origin
     local = np.asarray(origin, np.float64) - frame
