@@ -362,7 +362,7 @@ class SceneRun:
     status: str  # "generated" | "skipped"
     wall_s: float
     references: dict | None = None  # {"seconds", "paths", "paths_per_s"} of the Mitsuba references
-    # per view: raster_s, ground_truth_s, path_traced_s, pt_spp, pixels, ... (scene_views.view_timings)
+    # per view: raster_s, ground_truth_s, path_traced_s, pt_spp, pixels, ... (what the pipeline records per view)
     views: list[dict] | None = None
     # when the task began and ended on the worker's clock, and which process ran it ("host:pid");
     # absent from run logs written before 2026-12-16 and for skipped scenes
