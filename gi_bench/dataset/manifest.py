@@ -191,8 +191,6 @@ class Manifest:
         views = self.views if isinstance(self.views, dict) else {}
         if not isinstance(self.views, dict):
             problems.append("views must be an object {scene_id: [view_id, ...]}")
-        path_traced = int((self.preset_config or {}).get("view_pt_spp", 1) or 0) > 0 \
-            if isinstance(self.preset_config, dict) else True
         for sid, vids in sorted(views.items()):
             if sid not in listed:
                 problems.append(f"views lists scene {sid!r}, which no split lists")
@@ -203,7 +201,7 @@ class Manifest:
                 problems.append(f"scene {sid!r} has views but ground_truth is 'none' (views are references)")
             expected |= {DatasetLayout.relative_scene_file(sid, name) for name in
                          expected_view_files(vids, ground_truth=self.ground_truth == "included",
-                                             path_traced=path_traced)}
+                                             path_traced=self._path_traced(sid))}
         for rel in sorted(expected - set(self.files)):
             problems.append(f"no sha256 for {rel}")
         for rel in sorted(set(self.files) - expected):
@@ -212,6 +210,18 @@ class Manifest:
         if root is not None:
             problems.extend(self._check_files(Path(root)))
         return problems
+
+    def _path_traced(self, sid: str) -> bool:
+        """Whether the views of scene `sid` have path-traced images: its split's ``view_pt_spp`` (the preset's,
+        or the split's override) is positive."""
+        config = self.preset_config
+        if not isinstance(config, dict):
+            return True
+        parsed = parse_scene_id(sid)
+        overrides = config.get("split_settings") or {}
+        split = overrides.get(parsed[0], {}) if parsed is not None and isinstance(overrides, dict) else {}
+        value = split.get("view_pt_spp", config.get("view_pt_spp", 1)) if isinstance(split, dict) else 1
+        return int(value or 0) > 0
 
     def _check_files(self, root: Path) -> list[str]:
         problems: list[str] = []

@@ -14,6 +14,7 @@ from __future__ import annotations
 import dataclasses
 import difflib
 from dataclasses import dataclass, field
+from typing import Any
 
 SPLITS: tuple[str, ...] = ("train", "val", "test")
 
@@ -23,6 +24,23 @@ DEFAULT_SPLIT_RANGES: dict[str, tuple[int, int]] = {
     "val": (1_000_000, 1_100_000),
     "test": (1_100_000, 1_200_000),
 }
+
+
+@dataclass(frozen=True)
+class SplitSettings:
+    """What the scenes of one split get references for, and how precisely (`Preset.settings`)."""
+
+    target_rel_error: float  # adaptive sampling stops at this relative standard error of a query (luminance)
+    min_spp: int
+    max_spp: int
+    query_points: int  # surface queries sampled per scene (those passing the probe check keep references)
+    views: int  # cameras per scene (0: none)
+    view_width: int
+    view_height: int
+    view_pt_spp: int  # samples per pixel of each view's path-traced image (0: none)
+
+
+SPLIT_SETTING_FIELDS: tuple[str, ...] = tuple(f.name for f in dataclasses.fields(SplitSettings))
 
 
 @dataclass(frozen=True)
@@ -74,6 +92,27 @@ class Preset:
     view_width: int = 512
     view_height: int = 512
     view_pt_spp: int = 64
+    # per split, overrides of the reference and view settings above ({split: {SplitSettings field: value}});
+    # a split without an entry gets the settings above
+    split_settings: dict[str, dict[str, Any]] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        for split, overrides in self.split_settings.items():
+            if split not in SPLITS:
+                raise ValueError(f"preset {self.name!r}: split_settings names unknown split {split!r}")
+            unknown = sorted(set(overrides) - set(SPLIT_SETTING_FIELDS))
+            if unknown:
+                raise ValueError(f"preset {self.name!r}: split_settings[{split!r}] has unknown keys {unknown}")
+
+    def settings(self, split: str) -> SplitSettings:
+        """The reference and view settings of `split`: the preset's, with that split's overrides."""
+        if split not in SPLITS:
+            raise ValueError(f"unknown split {split!r}; choose one of {', '.join(SPLITS)}")
+        base = SplitSettings(
+            target_rel_error=self.reference_target_rel_error, min_spp=self.reference_min_spp,
+            max_spp=self.reference_max_spp, query_points=self.query_points, views=self.views,
+            view_width=self.view_width, view_height=self.view_height, view_pt_spp=self.view_pt_spp)
+        return dataclasses.replace(base, **self.split_settings.get(split, {}))
 
     def to_dict(self) -> dict:
         return dataclasses.asdict(self)

@@ -256,11 +256,12 @@ def scene_meta_from(scene, preset, seed: int, split: str, index: int, scene_poin
     )
 
 
-def _references(scene, preset, seed: int, index: int, queries):
-    """Mitsuba ground truth of the query points, with the preset's reference settings."""
+def _references(scene, preset, split: str, seed: int, index: int, queries):
+    """Mitsuba ground truth of the query points, with the reference settings of the preset's `split`."""
     render_seed = int(scene_seed_sequence(preset.name, seed, index, "references").generate_state(1)[0])
-    settings = ReferenceSettings(target_rel_error=preset.reference_target_rel_error,
-                                 min_spp=preset.reference_min_spp, max_spp=preset.reference_max_spp,
+    split_settings = preset.settings(split)
+    settings = ReferenceSettings(target_rel_error=split_settings.target_rel_error,
+                                 min_spp=split_settings.min_spp, max_spp=split_settings.max_spp,
                                  seed=render_seed)
     return query_ground_truth(scene, queries, settings)
 
@@ -274,22 +275,23 @@ def _reference_meta(gt) -> dict:
     return plain(stats)
 
 
-def view_settings(preset) -> ViewSettings:
-    """The preset's views, rendered at its reference settings."""
-    return ViewSettings(views=int(preset.views), width=int(preset.view_width), height=int(preset.view_height),
-                        pt_spp=int(preset.view_pt_spp), target_rel_error=float(preset.reference_target_rel_error),
-                        min_spp=int(preset.reference_min_spp), max_spp=int(preset.reference_max_spp))
+def view_settings(preset, split: str) -> ViewSettings:
+    """The views of the preset's `split`, rendered at that split's reference settings."""
+    st = preset.settings(split)
+    return ViewSettings(views=int(st.views), width=int(st.view_width), height=int(st.view_height),
+                        pt_spp=int(st.view_pt_spp), target_rel_error=float(st.target_rel_error),
+                        min_spp=int(st.min_spp), max_spp=int(st.max_spp))
 
 
-def _views(scene, preset, seed: int, index: int) -> tuple[list, str | None]:
-    """(ViewResults, None) of the preset's cameras in the scene, or ([], why) when no camera fits.
+def _views(scene, preset, split: str, seed: int, index: int) -> tuple[list, str | None]:
+    """(ViewResults, None) of the `split`'s cameras in the scene, or ([], why) when no camera fits.
 
     Cameras draw from the scene's "cameras" stream; each view's estimator seed is a child of
     its "references" stream, so views never change the query points' references.
     """
     import numpy as np
 
-    settings = view_settings(preset)
+    settings = view_settings(preset, split)
     if settings.views == 0:
         return [], None
     try:
@@ -322,16 +324,18 @@ def generate_scene_task(config: GenerateConfig, split: str, index: int) -> Scene
 
     scene = generate_scene(preset, seed, index)
     scene_points = sample_scene_points(scene, preset.scene_points, scene_rng(preset.name, seed, index, "scene_points"))
-    queries = sample_query_points(scene, preset.query_points, scene_rng(preset.name, seed, index, "query_points"))
+    split_settings = preset.settings(split)
+    queries = sample_query_points(scene, split_settings.query_points,
+                                  scene_rng(preset.name, seed, index, "query_points"))
     query_id = np.arange(len(queries.values), dtype=np.uint32)
     gt = None
     views: list = []
     views_problem = None
     if config.references:
-        gt = _references(scene, preset, seed, index, queries.values)
+        gt = _references(scene, preset, split, seed, index, queries.values)
         # queries the probe check rejects are dropped from both files (their ids stay unused)
         query_id = query_id[gt.keep]
-        views, views_problem = _views(scene, preset, seed, index)
+        views, views_problem = _views(scene, preset, split, seed, index)
     # view raster rows follow the surface queries, ids continuing after every drawn one
     rows = view_rows(views, first_query_id=len(queries.values))
     provenance = {
@@ -353,7 +357,8 @@ def generate_scene_task(config: GenerateConfig, split: str, index: int) -> Scene
         references = None
         if gt is not None:
             references = _reference_meta(gt)
-            references["views_requested"] = int(preset.views)
+            references["views_requested"] = int(split_settings.views)
+            references["split_settings"] = dataclasses.asdict(split_settings)
             if views_problem is not None:
                 references["views_problem"] = views_problem
         meta = scene_meta_from(scene, preset, seed, split, index, scene_points, queries, files,

@@ -135,3 +135,23 @@ def test_regression_a_deeply_nested_or_huge_integer_manifest_is_a_usage_error(tm
     path.write_text(text)
     with pytest.raises(UsageError, match="manifest"):
         Manifest.load(path)
+
+
+def test_views_expect_path_traced_files_by_the_splits_own_setting():
+    """A split whose override sets view_pt_spp 0 has views without _pt images; the other splits have them."""
+    from gi_bench.dataset.layout import GROUND_TRUTH_NAME, view_file_names
+
+    config = {"name": "tiny", "view_pt_spp": 16, "split_settings": {"train": {"view_pt_spp": 0}}}
+    splits = {"train": ["train_0000000"], "val": ["val_1000000"]}
+    files = {}
+    for sid, kinds in (("train_0000000", ("json", "exr", "png")),
+                       ("val_1000000", ("json", "exr", "png", "pt_exr", "pt_png"))):
+        for name in (*SCENE_FILES, GROUND_TRUTH_NAME, *(view_file_names("view_00")[k] for k in kinds)):
+            files[f"scenes/{sid}/{name}"] = "0" * 64
+    m = Manifest(format_version=FORMAT_VERSION, gi_bench_version="0.1.0", preset="tiny", preset_config=config,
+                 seed=0, num_scenes=2, splits=splits, files=files, ground_truth="included",
+                 views={"train_0000000": ["view_00"], "val_1000000": ["view_00"]})
+    assert m.validate() == []
+    flat = Manifest(**{**m.__dict__, "preset_config": {"name": "tiny", "view_pt_spp": 16}})
+    assert flat.validate() == ["no sha256 for scenes/train_0000000/views/view_00_pt.exr",
+                               "no sha256 for scenes/train_0000000/views/view_00_pt.png"]

@@ -49,3 +49,34 @@ def test_published_scale_and_ci_scale():
     tiny = get_preset("tiny")
     assert tiny.num_scenes <= 8 and tiny.query_points <= 10_000
     assert get_preset("mega").glossy and get_preset("mega").detail > 0
+
+
+@pytest.mark.parametrize("name", list(PRESETS))
+def test_split_settings_default_to_the_presets_own(name):
+    p = get_preset(name)
+    for split in SPLITS:
+        s = p.settings(split)
+        expected = p.split_settings.get(split, {})
+        for key, flat in (("target_rel_error", p.reference_target_rel_error), ("min_spp", p.reference_min_spp),
+                          ("max_spp", p.reference_max_spp), ("query_points", p.query_points), ("views", p.views),
+                          ("view_width", p.view_width), ("view_height", p.view_height),
+                          ("view_pt_spp", p.view_pt_spp)):
+            assert getattr(s, key) == expected.get(key, flat), (split, key)
+        assert 0 < s.target_rel_error < 1 and 2 <= s.min_spp <= s.max_spp and s.query_points >= 1 and s.views >= 0
+
+
+def test_split_settings_override_one_split_and_refuse_unknown_names():
+    import dataclasses
+
+    tiny = get_preset("tiny")
+    p = dataclasses.replace(tiny, split_settings={"train": {"views": 0, "max_spp": 64, "query_points": 1024}})
+    assert (p.settings("train").views, p.settings("train").max_spp, p.settings("train").query_points) == (0, 64, 1024)
+    assert p.settings("train").target_rel_error == tiny.reference_target_rel_error
+    assert p.settings("val") == tiny.settings("val")
+    assert p.to_dict()["split_settings"] == {"train": {"views": 0, "max_spp": 64, "query_points": 1024}}
+    with pytest.raises(ValueError, match="unknown split 'dev'"):
+        dataclasses.replace(tiny, split_settings={"dev": {"views": 0}})
+    with pytest.raises(ValueError, match="unknown keys \\['spp'\\]"):
+        dataclasses.replace(tiny, split_settings={"train": {"spp": 4}})
+    with pytest.raises(ValueError, match="unknown split"):
+        tiny.settings("dev")

@@ -1,0 +1,50 @@
+"""`generate` honours each split's reference settings (`Preset.settings(split)`): a split's override changes that
+split's references, surface queries and views, and nothing of the other splits."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+
+import pytest
+
+from gi_bench.dataset.io import read_ground_truth, read_query_table
+from gi_bench.generators import presets
+from gi_bench.pipeline.generate import GenerateConfig, generate_scene_task
+
+TRAIN = {"target_rel_error": 0.3, "min_spp": 4, "max_spp": 16, "query_points": 1024, "views": 0}
+
+
+@pytest.fixture
+def split_preset(monkeypatch):
+    """tiny with a cheap train split, registered under its own name (in this process only)."""
+    preset = dataclasses.replace(presets.PRESETS["tiny"], name="tiny-split", split_settings={"train": TRAIN})
+    monkeypatch.setitem(presets.PRESETS, preset.name, preset)
+    return preset
+
+
+@pytest.mark.slow
+def test_each_split_is_rendered_at_its_own_settings(split_preset, tmp_path):
+    out = tmp_path / "data"
+    (out / "scenes").mkdir(parents=True)
+    config = GenerateConfig(out=out, preset=split_preset.name, num_scenes=4, render_device="cpu")
+    metas = {}
+    for split, index in (("train", 0), ("val", 1_000_000)):
+        result = generate_scene_task(config, split, index)
+        folder = out / "scenes" / result.scene_id
+        metas[split] = (json.loads((folder / "meta.json").read_text()), folder)
+
+    meta, folder = metas["train"]
+    assert meta["references"]["split_settings"] == dataclasses.asdict(split_preset.settings("train"))
+    assert meta["references"]["views_requested"] == 0 and meta["views"] == []
+    assert not (folder / "views").exists()
+    gt = read_ground_truth(folder / "ground_truth.parquet")
+    assert len(read_query_table(folder / "queries.parquet").query_id) == len(gt["query_id"]) <= TRAIN["query_points"]
+    assert int(gt["spp"].max()) <= TRAIN["max_spp"] and int(gt["spp"].min()) >= TRAIN["min_spp"]
+
+    meta, folder = metas["val"]
+    tiny = presets.PRESETS["tiny"]
+    assert meta["references"]["split_settings"] == dataclasses.asdict(tiny.settings("val"))
+    assert len(meta["views"]) == tiny.views and (folder / "views" / "view_00.json").exists()
+    gt = read_ground_truth(folder / "ground_truth.parquet")
+    assert int(gt["spp"].max()) > TRAIN["max_spp"]  # the val split keeps the preset's precise settings
