@@ -88,7 +88,7 @@ def test_bad_input_is_one_line_exit_2_and_writes_nothing(case, tmp_path, a_file)
 
 
 COLUMNS = ["scene", "split", "rooms", "triangles", "lights", "scene points", "queries", "dropped", "ref spp",
-           "ref err p95", "views", "view px", "pt spp", "pt (s)", "time (s)"]
+           "ref target", "ref err med", "ref err p95", "views", "view px", "pt spp", "pt (s)", "time (s)"]
 
 
 def _table(stdout: str) -> tuple[list[str], list[list[str]], list[str]]:
@@ -129,14 +129,22 @@ def test_demo_runs_the_whole_journey_and_resumes(tmp_path):
         assert row[1:7] == [meta.split, str(meta.rooms), str(meta.triangles), str(meta.num_lights),
                             str(meta.scene_points.count), str(ref["queries_kept"])]
         assert ref["queries_kept"] + sum(ref["dropped"].values()) == meta.queries.count
-        assert row[7:10] == [str(sum(ref["dropped"].values())), f"{ref['spp_median']:.0f}",
-                             f"{100 * ref['rel_error_p95']:.2f}%"]
-        assert row[10:13] == [str(len(meta.views)), str(sum(v["queries"] for v in meta.views)),
+        target = get_preset("tiny").settings(meta.split).target_rel_error
+        assert row[7:12] == [str(sum(ref["dropped"].values())), f"{ref['spp_median']:.0f}", f"{100 * target:.2f}%",
+                             f"{100 * ref['rel_error_median']:.2f}%", f"{100 * ref['rel_error_p95']:.2f}%"]
+        assert row[12:15] == [str(len(meta.views)), str(sum(v["queries"] for v in meta.views)),
                               str(get_preset("tiny").view_pt_spp)]
-        assert len(meta.views) == get_preset("tiny").views and float(row[13]) > 0
-        assert float(row[14]) == pytest.approx(times[row[0]], abs=0.006)
+        assert len(meta.views) == get_preset("tiny").views and float(row[15]) > 0
+        assert float(row[16]) == pytest.approx(times[row[0]], abs=0.006)
     assert int(total[2]) == sum(int(row[3]) for row in body)
     assert int(total[5]) == sum(int(row[6]) for row in body)
+    # the manifest summarizes each split's reference settings and the noise they reached
+    for split, ids in manifest.splits.items():
+        summary = manifest.references[split]
+        metas = [SceneMeta.load(data / "scenes" / sid / "meta.json").references for sid in ids]
+        assert summary["settings"]["target_rel_error"] == get_preset("tiny").settings(split).target_rel_error
+        assert summary["scenes"] == len(ids) and summary["queries"] == sum(m["queries_kept"] for m in metas)
+        assert summary["rel_error_p95_max"] == max(m["rel_error_p95"] for m in metas)
 
     # every method evaluated, valid, scored, and on the page
     methods = ["lte-tiny", "renderformer-tiny", "constant"]

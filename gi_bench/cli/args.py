@@ -131,6 +131,21 @@ def key_value(text: str) -> tuple[str, object]:
         return key, raw
 
 
+def split_setting(text: str) -> tuple[str, str, object]:
+    """SPLIT.FIELD=VALUE (value as JSON, e.g. train.max_spp=128) as (split, field, value)."""
+    import json
+
+    key, sep, raw = text.partition("=")
+    split, dot, name = key.partition(".")
+    if not sep or not dot or not split or not name or not raw:
+        raise argparse.ArgumentTypeError(f"expected SPLIT.FIELD=VALUE such as train.max_spp=128, got {text!r}")
+    try:
+        value = json.loads(raw)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"the value of {key} must be a number, got {raw!r}") from None
+    return split, name, value
+
+
 # --- an argument of several commands (generate and render) -------------------------------
 
 

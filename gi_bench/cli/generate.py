@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import argparse
 
-from gi_bench.cli.args import add_render_device_arg, config_from_args, count
+from gi_bench.cli.args import add_render_device_arg, config_from_args, count, split_setting
 from gi_bench.pipeline.executors import EXECUTORS
 
 HELP = "generate a dataset of procedural indoor scenes (resumable)"
@@ -28,6 +28,11 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--dask-address", default=None, metavar="tcp://HOST:PORT",
                    help="with --executor dask: use the running Dask scheduler at this address (its "
                         "workers must see DIR; --workers is then unused) instead of a local cluster")
+    p.add_argument("--split-setting", dest="split_settings", action="append", type=split_setting, default=[],
+                   metavar="SPLIT.FIELD=VALUE",
+                   help="override one reference setting of one split, e.g. train.target_rel_error=0.02 or "
+                        "val.query_points=4096 (fields: target_rel_error, min_spp, max_spp, query_points, views, "
+                        "view_width, view_height, view_pt_spp); repeatable; recorded in the dataset")
     p.add_argument("--no-references", action="store_true",
                    help="skip the Mitsuba ground truth (ground_truth.parquet) of the query points")
     add_render_device_arg(p)
@@ -39,7 +44,10 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 def from_args(args: argparse.Namespace):
     from gi_bench.pipeline.generate import GenerateConfig
 
-    return config_from_args(GenerateConfig, args, references=not args.no_references)
+    overrides: dict[str, dict] = {}
+    for split, name, value in args.split_settings:
+        overrides.setdefault(split, {})[name] = value
+    return config_from_args(GenerateConfig, args, references=not args.no_references, split_settings=overrides)
 
 
 def run(args: argparse.Namespace) -> int:

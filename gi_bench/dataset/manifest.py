@@ -20,6 +20,7 @@ from __future__ import annotations
 import dataclasses
 import json
 import re
+import statistics
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -88,6 +89,28 @@ def _take(cls, data: dict, what: str, source: str, defaults: dict | None = None)
     return cls(**{n: data.get(n, defaults.get(n)) for n in names})
 
 
+REFERENCE_SUMMARY_KEYS: tuple[str, ...] = ("settings", "scenes", "queries", "samples", "rel_error_median",
+                                           "rel_error_p95", "rel_error_p95_max")
+
+
+def references_summary(settings: dict, scene_references: list[dict]) -> dict:
+    """One split's entry of `Manifest.references`: the settings its scenes were rendered at and,
+    over its scenes' ``meta.json`` reference statistics, the surface queries with references, the
+    samples they took, the median of the scenes' median relative standard errors, the median and
+    the largest of their 95th percentiles."""
+    p95 = [float(r["rel_error_p95"]) for r in scene_references]
+    return {
+        "settings": dict(settings),
+        "scenes": len(scene_references),
+        "queries": int(sum(int(r["queries_kept"]) for r in scene_references)),
+        "samples": int(sum(int(r["spp_total"]) for r in scene_references)),
+        "rel_error_median": float(statistics.median(float(r["rel_error_median"]) for r in scene_references))
+        if scene_references else 0.0,
+        "rel_error_p95": float(statistics.median(p95)) if p95 else 0.0,
+        "rel_error_p95_max": max(p95) if p95 else 0.0,
+    }
+
+
 @dataclass
 class Manifest:
     """The content description of a dataset folder."""
@@ -107,6 +130,9 @@ class Manifest:
     # {scene_id: [view_id, ...]}: the views each scene has (scenes without views are not
     # listed); each view's files are `expected_view_files` of the ground-truth state
     views: dict[str, list[str]] = field(default_factory=dict)
+    # {split: summary}: per split with references, the settings its scenes were rendered at and
+    # the noise they reached (`references_summary`); empty without references
+    references: dict[str, dict] = field(default_factory=dict)
 
     def to_json(self) -> str:
         return canonical_json(plain(dataclasses.asdict(self)))
@@ -115,7 +141,7 @@ class Manifest:
     def from_json(cls, text: str, source: str = "manifest.json") -> Manifest:
         data = _load_object(text, "gi-bench manifest", source)
         return _take(cls, data, "gi-bench manifest", source,
-                     defaults={"kind": None, "ground_truth": "none", "views": {}})
+                     defaults={"kind": None, "ground_truth": "none", "views": {}, "references": {}})
 
     @classmethod
     def load(cls, path: str | Path) -> Manifest:
@@ -202,6 +228,7 @@ class Manifest:
             expected |= {DatasetLayout.relative_scene_file(sid, name) for name in
                          expected_view_files(vids, ground_truth=self.ground_truth == "included",
                                              path_traced=self._path_traced(sid))}
+        problems.extend(self._check_references(listed))
         for rel in sorted(expected - set(self.files)):
             problems.append(f"no sha256 for {rel}")
         for rel in sorted(set(self.files) - expected):
@@ -209,6 +236,26 @@ class Manifest:
 
         if root is not None:
             problems.extend(self._check_files(Path(root)))
+        return problems
+
+    def _check_references(self, listed: list[str]) -> list[str]:
+        refs = self.references
+        if not isinstance(refs, dict):
+            return ["references must be an object {split: summary}"]
+        problems = []
+        if self.ground_truth == "none" and refs:
+            problems.append("references summarizes splits but ground_truth is 'none'")
+        splits = self.splits if isinstance(self.splits, dict) else {}
+        for split, summary in sorted(refs.items()):
+            if split not in splits:
+                problems.append(f"references summarizes split {split!r}, which splits does not list")
+                continue
+            missing = [k for k in REFERENCE_SUMMARY_KEYS if not isinstance(summary, dict) or k not in summary]
+            if missing:
+                problems.append(f"references of split {split!r} lacks {', '.join(missing)}")
+            elif summary["scenes"] != len(splits[split]):
+                problems.append(f"references of split {split!r} counts {summary['scenes']!r} scenes, "
+                                f"splits lists {len(splits[split])}")
         return problems
 
     def _path_traced(self, sid: str) -> bool:

@@ -39,8 +39,30 @@ class SplitSettings:
     view_height: int
     view_pt_spp: int  # samples per pixel of each view's path-traced image (0: none)
 
+    def problems(self) -> list[str]:
+        """What is wrong with these settings, each naming the field (empty when they are usable)."""
+        out = []
+        t = self.target_rel_error
+        if isinstance(t, bool) or not isinstance(t, (int, float)) or not 0 < t < 1:
+            out.append(f"target_rel_error must be a number in (0, 1), got {t!r}")
+        ints = {"min_spp": 2, "max_spp": 2, "query_points": 1, "views": 0, "view_width": 1, "view_height": 1,
+                "view_pt_spp": 0}
+        for name, low in ints.items():
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, int) or v < low:
+                out.append(f"{name} must be an integer >= {low}, got {v!r}")
+        if not out and self.max_spp < self.min_spp:
+            out.append(f"max_spp ({self.max_spp}) must be >= min_spp ({self.min_spp})")
+        return out
+
 
 SPLIT_SETTING_FIELDS: tuple[str, ...] = tuple(f.name for f in dataclasses.fields(SplitSettings))
+
+# Training references: a regression on unbiased targets averages their noise out over many
+# queries and scenes (the published method used 1,024 rays per point), so train scenes get a
+# 12 % target capped at 256 samples and no views; val/test keep the preset's precise target
+# (docs/scenes.md, "Reference budgets per split").
+TRAIN_REFERENCES: dict[str, Any] = {"target_rel_error": 0.12, "min_spp": 32, "max_spp": 256, "views": 0}
 
 
 @dataclass(frozen=True)
@@ -114,6 +136,19 @@ class Preset:
             view_width=self.view_width, view_height=self.view_height, view_pt_spp=self.view_pt_spp)
         return dataclasses.replace(base, **self.split_settings.get(split, {}))
 
+    def with_split_settings(self, overrides: dict[str, dict[str, Any]]) -> Preset:
+        """This preset with `overrides` ({split: {field: value}}) laid over its own split settings;
+        ValueError naming an unknown split or field, or a value no split can use."""
+        merged = {split: dict(values) for split, values in self.split_settings.items()}
+        for split, values in overrides.items():
+            merged.setdefault(split, {}).update(values)
+        out = dataclasses.replace(self, split_settings=merged)
+        for split in SPLITS:
+            problems = out.settings(split).problems()
+            if problems:
+                raise ValueError(f"{split} split: {'; '.join(problems)}")
+        return out
+
     def to_dict(self) -> dict:
         return dataclasses.asdict(self)
 
@@ -184,6 +219,10 @@ PRESETS: dict[str, Preset] = {
             view_width=128,
             view_height=128,
             view_pt_spp=64,
+            # val/test: 16,384 surface queries per scene are plenty to score (a scene's mean
+            # metric over them moves far less than between scenes) at the precise 3 % target
+            split_settings={"train": dict(TRAIN_REFERENCES), "val": {"query_points": 16_384},
+                            "test": {"query_points": 16_384}},
         ),
         Preset(
             name="paper",
@@ -196,6 +235,9 @@ PRESETS: dict[str, Preset] = {
             max_rooms=2,
             scene_points=20_000,
             query_points=2_097_152,
+            # val/test: 131,072 surface queries + the 4 views at the precise 2 % target
+            split_settings={"train": dict(TRAIN_REFERENCES), "val": {"query_points": 131_072},
+                            "test": {"query_points": 131_072}},
         ),
         Preset(
             name="mega",
@@ -212,6 +254,8 @@ PRESETS: dict[str, Preset] = {
             glossy=True,
             scene_points=20_000,
             query_points=2_097_152,
+            split_settings={"train": dict(TRAIN_REFERENCES), "val": {"query_points": 131_072},
+                            "test": {"query_points": 131_072}},
         ),
     ]
 }

@@ -60,6 +60,7 @@ from gi_bench.dataset.manifest import (
     SceneMeta,
     SceneRun,
     plain,
+    references_summary,
 )
 from gi_bench.dataset.schema import FORMAT_VERSION
 from gi_bench.errors import GiBenchError, UsageError
@@ -74,7 +75,7 @@ from gi_bench.files import (
     sha256_file,
 )
 from gi_bench.generators.indoor import generate_scene, scene_rng, scene_seed_sequence
-from gi_bench.generators.presets import UnknownPresetError, get_preset
+from gi_bench.generators.presets import SPLIT_SETTING_FIELDS, SPLITS, UnknownPresetError, get_preset
 from gi_bench.pipeline.executors import EXECUTORS, check_dask_address, make_executor, parent_alive
 from gi_bench.pipeline.views import (
     ViewSettings,
@@ -113,9 +114,18 @@ class GenerateConfig:
     dask_address: str | None = None  # tcp://HOST:PORT of a running scheduler (executor "dask")
     references: bool = True  # render Mitsuba ground truth for the query points (--no-references: skip)
     render_device: str = "auto"  # Mitsuba variant of the workers: auto (CUDA if usable) | cpu (LLVM) | cuda
+    # {split: {SplitSettings field: value}} laid over the preset's split settings (--split-setting);
+    # recorded in the dataset's preset_config, so a resume must pass the same
+    split_settings: dict[str, dict[str, Any]] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "out", Path(self.out))
+
+    def resolved_preset(self):
+        """The preset this run renders: the named one with `split_settings` laid over its own
+        (UnknownPresetError, or ValueError for a bad override)."""
+        preset = get_preset(self.preset)
+        return preset.with_split_settings(self.split_settings) if self.split_settings else preset
 
     def validate(self) -> list[str]:
         """Every problem of the arguments, each as "problem; fix". Touches no file."""
@@ -125,6 +135,13 @@ class GenerateConfig:
             preset = get_preset(self.preset)
         except UnknownPresetError as exc:
             problems.append(str(exc))
+        if preset is not None and self.split_settings:
+            try:
+                preset = self.resolved_preset()
+            except ValueError as exc:
+                problems.append(f"--split-setting: {exc}; pass SPLIT.FIELD=VALUE with SPLIT one of "
+                                f"{', '.join(SPLITS)} and FIELD one of {', '.join(SPLIT_SETTING_FIELDS)}")
+                preset = None
         if self.num_scenes is not None and (not is_int(self.num_scenes) or self.num_scenes < 1):
             problems.append(f"--num-scenes must be at least 1, got {self.num_scenes!r}; pass a positive count")
         elif preset is not None:
@@ -169,7 +186,7 @@ def plan_scenes(config: GenerateConfig) -> tuple[Any, list[PlannedScene]]:
     problems = config.validate()
     if problems:
         raise UsageError(" / ".join(problems))
-    preset = get_preset(config.preset)
+    preset = config.resolved_preset()
     pairs = preset.scene_indices(config.resolved_num_scenes(preset))
     return preset, [PlannedScene(s, i, scene_id(s, i)) for s, i in pairs]
 
@@ -300,7 +317,8 @@ def _views(scene, preset, split: str, seed: int, index: int) -> tuple[list, str 
         return [], str(exc)
     children = scene_seed_sequence(preset.name, seed, index, "references").spawn(len(cameras))
     seeds = [int(c.generate_state(1, np.uint32)[0]) for c in children]
-    return render_scene_views(to_mitsuba(scene, centre=needs_centring(scene)), cameras, settings, seeds), None
+    return render_scene_views(to_mitsuba(scene, centre=needs_centring(scene)), cameras, settings, seeds,
+                              scene=scene), None
 
 
 def generate_scene_task(config: GenerateConfig, split: str, index: int) -> SceneResult:
@@ -317,7 +335,7 @@ def generate_scene_task(config: GenerateConfig, split: str, index: int) -> Scene
     started = utc_now()
     if config.references:
         set_render_device(config.render_device)  # before this process first loads Mitsuba
-    preset = get_preset(config.preset)
+    preset = config.resolved_preset()
     layout = DatasetLayout(config.out)
     sid = scene_id(split, index)
     seed = int(config.seed)
@@ -524,6 +542,8 @@ class SceneRow:
     time_s: float | None  # from run.json: the wall time of the run that generated it
     dropped: int | None = None  # queries the reference's probe check dropped (None: no references)
     spp_median: float | None = None  # reference samples per query point
+    target_rel_error: float | None = None  # the split's reference target (relative standard error)
+    rel_error_median: float | None = None  # median of the references' relative standard error
     rel_error_p95: float | None = None  # 95th percentile of the references' relative standard error
     views: int | None = None  # views rendered (None: no references)
     view_queries: int | None = None  # view raster pixels kept as query points (with ground truth)
@@ -547,12 +567,14 @@ class GenerateReport:
 
     def table(self) -> str:
         """A text table: scene, split, rooms, triangles, lights, scene points, queries, and, with
-        references, queries dropped by the probe check, median samples per query, the 95th
-        percentile of the references' relative standard error, the views, their raster pixels
+        references, queries dropped by the probe check, median samples per query, the split's
+        reference target, the median and 95th percentile of the references' relative standard
+        error, the views, their raster pixels
         kept as queries, and the spp and wall time of their path-traced images; then the time (s)."""
         refs = any(r.spp_median is not None for r in self.rows)
         header = ["scene", "split", "rooms", "triangles", "lights", "scene points", "queries"]
-        header += ["dropped", "ref spp", "ref err p95", "views", "view px", "pt spp", "pt (s)"] if refs else []
+        header += ["dropped", "ref spp", "ref target", "ref err med", "ref err p95", "views", "view px", "pt spp",
+                   "pt (s)"] if refs else []
         header += ["time (s)"]
 
         def fmt_time(t: float | None) -> str:
@@ -562,8 +584,13 @@ class GenerateReport:
             if not refs:
                 return []
             if r.spp_median is None:
-                return ["-"] * 7
-            return [str(r.dropped), f"{r.spp_median:.0f}", f"{100 * r.rel_error_p95:.2f}%",
+                return ["-"] * 9
+
+            def pct(v: float | None) -> str:
+                return "-" if v is None else f"{100 * v:.2f}%"
+
+            return [str(r.dropped), f"{r.spp_median:.0f}", pct(r.target_rel_error), pct(r.rel_error_median),
+                    pct(r.rel_error_p95),
                     "-" if r.views is None else str(r.views), "-" if r.view_queries is None else str(r.view_queries),
                     "-" if r.pt_spp is None else str(r.pt_spp), fmt_time(r.pt_s)]
 
@@ -579,9 +606,9 @@ class GenerateReport:
         ]
         if refs:
             pt_times = [r.pt_s for r in self.rows if r.pt_s is not None]
-            total += [str(sum(r.dropped or 0 for r in self.rows)), "", "", str(sum(r.views or 0 for r in self.rows)),
-                      str(sum(r.view_queries or 0 for r in self.rows)), "", fmt_time(sum(pt_times) if pt_times
-                                                                                     else None)]
+            total += [str(sum(r.dropped or 0 for r in self.rows)), "", "", "", "",
+                      str(sum(r.views or 0 for r in self.rows)), str(sum(r.view_queries or 0 for r in self.rows)), "",
+                      fmt_time(sum(pt_times) if pt_times else None)]
         total += [fmt_time(sum(times) if times else None)]
         grid = [header, *body, total]
         widths = [max(len(row[c]) for row in grid) for c in range(len(header))]
@@ -598,7 +625,9 @@ def _reference_columns(meta: SceneMeta) -> dict:
     ref = meta.references
     if ref is None:
         return {}
+    target = (ref.get("split_settings") or ref.get("settings") or {}).get("target_rel_error")
     return {"dropped": int(sum(ref.get("dropped", {}).values())), "spp_median": ref.get("spp_median"),
+            "target_rel_error": target, "rel_error_median": ref.get("rel_error_median"),
             "rel_error_p95": ref.get("rel_error_p95")}
 
 
@@ -639,6 +668,9 @@ def _build_manifest(layout: DatasetLayout, preset, seed: int, references: bool, 
         ground_truth="included" if references else "none",
         views={p.scene_id: [v["view_id"] for v in metas[p.scene_id].views]
                for p in plan if metas[p.scene_id].views},
+        references={split: references_summary(dataclasses.asdict(preset.settings(split)),
+                                              [metas[sid].references for sid in ids])
+                    for split, ids in splits.items()} if references else {},
     )
 
 

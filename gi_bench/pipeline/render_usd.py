@@ -742,7 +742,7 @@ def _views(config: RenderConfig, inputs: _Inputs, query_id: np.ndarray):
         view_config = ViewSettings(views=int(config.views), width=int(config.width), height=int(config.height),
                                    pt_spp=int(config.pt_spp), target_rel_error=float(config.target_rel_error),
                                    min_spp=int(config.min_spp), max_spp=int(config.max_spp))
-        views = render_scene_views(inputs.converted, cameras, view_config, view_seeds)
+        views = render_scene_views(inputs.converted, cameras, view_config, view_seeds, scene=inputs.scene)
     try:
         rows = view_rows(views, first_query_id=int(query_id.max()) + 1 if len(query_id) else 0)
     except ValueError as exc:

@@ -30,6 +30,7 @@ from gi_bench.dataset.exr import channel_names, write_exr, write_png_preview
 from gi_bench.dataset.layout import view_file_names, view_id
 from gi_bench.dataset.manifest import FileRecord
 from gi_bench.files import atomic_write_text, sha256_file
+from gi_bench.render.emitters import DEFAULT_EMITTER_SAMPLING
 from gi_bench.render.views import PIXEL_CLASSES, PT_MAX_DEPTH, ViewResult, render_view
 
 VIEW_FORMAT_VERSION = 1
@@ -46,6 +47,7 @@ class ViewSettings:
     target_rel_error: float
     min_spp: int
     max_spp: int
+    emitter_sampling: str = DEFAULT_EMITTER_SAMPLING  # the raster queries' emitter selection (render.emitters)
 
     def validate(self) -> list[str]:
         problems = []
@@ -72,13 +74,15 @@ class ViewRows:
     spp: np.ndarray  # [P] uint32
 
 
-def render_scene_views(converted, cameras, settings: ViewSettings, seeds: list[int]) -> list:
-    """One `ViewResult` per camera, view ids ``view_00``, ``view_01``, ... (estimator seed per view)."""
+def render_scene_views(converted, cameras, settings: ViewSettings, seeds: list[int], scene=None) -> list:
+    """One `ViewResult` per camera, view ids ``view_00``, ``view_01``, ... (estimator seed per view).
+    `scene`: the `Scene` that `converted` was made from, for room-aware emitter selection."""
     if len(seeds) != len(cameras):
         raise ValueError(f"need one seed per camera, got {len(seeds)} for {len(cameras)}")
     return [render_view(converted, cam, settings.width, settings.height, view_id=view_id(k),
                         target_rel_error=settings.target_rel_error, min_spp=settings.min_spp,
-                        max_spp=settings.max_spp, seed=int(s), pt_spp=settings.pt_spp)
+                        max_spp=settings.max_spp, seed=int(s), pt_spp=settings.pt_spp,
+                        emitter_sampling=settings.emitter_sampling, scene=scene)
             for k, (cam, s) in enumerate(zip(cameras, seeds, strict=True))]
 
 

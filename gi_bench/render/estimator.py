@@ -109,6 +109,26 @@ class _Tracer:
         self.integrator = mi.load_dict({"type": "path", "max_depth": -1, "rr_depth": RR_DEPTH})
         self.sampler = mi.load_dict({"type": "independent"})
 
+    def emitter_weight_keys(self) -> list[str]:
+        """The `mi.traverse` keys of the emitters' ``sampling_weight``, in ``scene.emitters()`` order."""
+        params = self.mi.traverse(self.scene)
+        nodes = {k: params.properties[k][2] for k in params.keys()
+                 if k.endswith("sampling_weight") and not k.endswith("silhouette_sampling_weight")}
+        keys = []
+        for emitter in self.scene.emitters():
+            match = [k for k, node in nodes.items() if node == emitter]
+            if len(match) != 1:
+                raise ValueError("cannot find the sampling weight of every emitter of this scene")
+            keys.append(match[0])
+        self._params = params
+        return keys
+
+    def set_emitter_weights(self, keys: list[str], weights: np.ndarray) -> None:
+        """Set each emitter's selection weight (Mitsuba picks emitter k with probability w_k / Σw)."""
+        for key, w in zip(keys, weights, strict=True):
+            self._params[key] = float(w)
+        self._params.update()
+
     def _vec(self, cls, a: np.ndarray):
         # one array per component: building from a (3, N) buffer recompiles (docs/references.md).
         # At least 2 rows: Dr.Jit turns a size-1 array into a broadcast literal, and a kernel
@@ -299,7 +319,8 @@ def _predicted_totals(count: np.ndarray, rel: np.ndarray, target: float, grid: n
 def estimate_irradiance(mi_scene, points: np.ndarray, normals: np.ndarray, *, target_rel_error: float = 0.02,
                         min_spp: int = 32, max_spp: int = 4096, seed: int = 0,
                         batch_lanes: int = 2**21, glossy: str = "estimate", schedule: str = "predict",
-                        stop_on: str = "luminance") -> IrradianceEstimate:
+                        stop_on: str = "luminance", emitter_weights: np.ndarray | None = None,
+                        point_group: np.ndarray | None = None) -> IrradianceEstimate:
     """Irradiance at query points (positions [M,3], normals [M,3]) of a loaded Mitsuba scene.
 
     mi_scene: an ``mi.Scene``, or a `MitsubaScene` from `to_mitsuba` (its ``origin`` is
@@ -317,6 +338,13 @@ def estimate_irradiance(mi_scene, points: np.ndarray, normals: np.ndarray, *, ta
         ``"doubling"`` (every round doubles the sample count; kept for comparison).
     stop_on: ``"luminance"`` (default: the luminance relative error) or ``"channels"`` (the
         largest per-channel relative error, see `CHANNEL_FLOOR`).
+    emitter_weights: [G, K] positive selection weights of the scene's K emitters (``mi_scene.emitters()``
+        order) for G groups of points; a point of group g picks emitter k with probability
+        ``w[g, k] / Σ_k w[g, k]`` for next-event estimation at every vertex of its paths, and Mitsuba's MIS
+        weights use the same probabilities, so any positive weights give an unbiased estimate (the
+        variance changes). None (default): Mitsuba's own (uniform unless the scene sets weights).
+        The scene's weights are restored on return.
+    point_group: [M] group of each point, in [0, G) (default: every point in group 0).
     """
     t_start = time.perf_counter()
     if not target_rel_error > 0:
@@ -338,6 +366,50 @@ def estimate_irradiance(mi_scene, points: np.ndarray, normals: np.ndarray, *, ta
         mi_scene = mi_scene.mi_scene
     m = len(p)
     tracer = _Tracer(mi_scene)
+    weights, group = _check_emitter_weights(emitter_weights, point_group, m, len(mi_scene.emitters()))
+    if weights is None:
+        return _estimate(tracer, p, n, target_rel_error, min_spp, max_spp, seed, batch_lanes, glossy, schedule,
+                         stop_on, group, t_start)
+    keys = tracer.emitter_weight_keys()
+    saved = np.array([tracer._params[k] for k in keys], np.float64).ravel()
+    tracer.weights = (keys, weights)
+    try:
+        return _estimate(tracer, p, n, target_rel_error, min_spp, max_spp, seed, batch_lanes, glossy, schedule,
+                         stop_on, group, t_start)
+    finally:
+        tracer.set_emitter_weights(keys, saved)
+
+
+def _check_emitter_weights(weights, group, m: int, emitters: int) -> tuple[np.ndarray | None, np.ndarray]:
+    if weights is None:
+        if group is not None:
+            raise ValueError("point_group needs emitter_weights")
+        return None, np.zeros(m, np.int64)
+    w = np.asarray(weights, np.float64)
+    if w.ndim == 1:
+        w = w[None]
+    if w.ndim != 2 or w.shape[1] != emitters:
+        raise ValueError(f"emitter_weights must be [groups, {emitters}] (one weight per emitter of the scene), "
+                         f"got shape {np.shape(weights)}")
+    if not (np.isfinite(w).all() and (w > 0).all()):
+        raise ValueError("emitter_weights must be finite and > 0 (a weight of 0 would bias the estimate of any "
+                         "light that can contribute)")
+    g = np.zeros(m, np.int64) if group is None else np.asarray(group)
+    if g.shape != (m,) or not np.issubdtype(g.dtype, np.integer) or (m and (g.min() < 0 or g.max() >= len(w))):
+        raise ValueError(f"point_group must be [{m}] integers in [0, {len(w)})")
+    return w, g.astype(np.int64)
+
+
+def _estimate(tracer: _Tracer, p, n, target_rel_error, min_spp, max_spp, seed, batch_lanes, glossy, schedule,
+              stop_on, point_group, t_start) -> IrradianceEstimate:
+    m = len(p)
+    keys, weights = getattr(tracer, "weights", (None, None))
+    current = [-1]
+
+    def use_group(g: int) -> None:
+        if weights is not None and current[0] != g:
+            tracer.set_emitter_weights(keys, weights[g])
+            current[0] = g
 
     reason = np.zeros(m, np.uint8)
     le = np.zeros((m, 3))
@@ -367,10 +439,12 @@ def estimate_irradiance(mi_scene, points: np.ndarray, normals: np.ndarray, *, ta
     launch, rounds = 0, 0
     while todo.size:
         add = total[todo] - count[todo]
-        # one launch per (estimator, added samples): the sample count of a launch is a single
-        # opaque scalar, so groups of any size reuse the same kernels
-        for kind, k_add in sorted(set(zip(route_glossy[todo].tolist(), add.tolist(), strict=True))):
-            members = todo[(route_glossy[todo] == kind) & (add == k_add)]
+        # one launch per (point group, estimator, added samples): the sample count of a launch is a
+        # single opaque scalar, so groups of any size reuse the same kernels
+        keys_of = zip(point_group[todo].tolist(), route_glossy[todo].tolist(), add.tolist(), strict=True)
+        for g_id, kind, k_add in sorted(set(keys_of)):
+            use_group(g_id)
+            members = todo[(point_group[todo] == g_id) & (route_glossy[todo] == kind) & (add == k_add)]
             chunk = min(k_add, batch_lanes)
             group = max(1, batch_lanes // chunk)
             for g in range(0, members.size, group):

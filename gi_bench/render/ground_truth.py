@@ -15,6 +15,7 @@ from dataclasses import asdict, dataclass, field
 
 import numpy as np
 
+from gi_bench.render.emitters import DEFAULT_EMITTER_SAMPLING, EMITTER_SAMPLING, selection_weights
 from gi_bench.render.estimator import REJECT_REASONS, estimate_irradiance
 from gi_bench.render.mitsuba_scene import FAR_FROM_ORIGIN, _reach, to_mitsuba
 from gi_bench.scene import Scene
@@ -29,9 +30,14 @@ class ReferenceSettings:
     max_spp: int = 4096
     seed: int = 0
     allow_dark: bool = False
+    # how next-event estimation picks an emitter (`gi_bench.render.emitters`): uniform, power or room
+    emitter_sampling: str = DEFAULT_EMITTER_SAMPLING
 
     def validate(self) -> list[str]:
         problems = []
+        if self.emitter_sampling not in EMITTER_SAMPLING:
+            problems.append(f"emitter sampling must be one of {', '.join(EMITTER_SAMPLING)}, got "
+                            f"{self.emitter_sampling!r}")
         if not 0 < self.target_rel_error < 1:
             problems.append(f"target relative error must be in (0, 1), got {self.target_rel_error}")
         if self.min_spp < 2:
@@ -66,8 +72,10 @@ def query_ground_truth(scene: Scene, queries: np.ndarray, settings: ReferenceSet
     far = _reach(scene) > FAR_FROM_ORIGIN
     converted = to_mitsuba(scene, allow_dark=settings.allow_dark, centre=far)
     q = np.asarray(queries, np.float32)
+    weights, group = selection_weights(settings.emitter_sampling, converted, scene, q[:, :3])
     est = estimate_irradiance(converted, q[:, :3], q[:, 3:6], target_rel_error=settings.target_rel_error,
-                              min_spp=settings.min_spp, max_spp=settings.max_spp, seed=settings.seed)
+                              min_spp=settings.min_spp, max_spp=settings.max_spp, seed=settings.seed,
+                              emitter_weights=weights, point_group=group)
     keep = np.asarray(est.valid, bool)
     # a point whose estimate is exactly zero may look into empty space (a flipped face, an exterior face):
     # drop it as "open" rather than keep a black reference (gi_bench.render.void)

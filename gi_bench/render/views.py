@@ -47,6 +47,7 @@ from typing import Any
 import numpy as np
 
 from gi_bench.render.backend import load_mitsuba
+from gi_bench.render.emitters import DEFAULT_EMITTER_SAMPLING, selection_weights
 from gi_bench.render.estimator import REJECT_REASONS, aligned_f32, estimate_irradiance
 from gi_bench.render.mitsuba_scene import MitsubaScene, to_mitsuba
 from gi_bench.scene import Ball, Box, Camera, Cylinder, Room, Scene
@@ -529,7 +530,8 @@ def render_path_traced(converted, camera: Camera, width: int, height: int, spp: 
 
 def render_view(scene_or_converted, camera: Camera, width: int, height: int, *, view_id: str,
                 target_rel_error: float = 0.02, min_spp: int = 32, max_spp: int = 4096, seed: int = 0,
-                pt_spp: int = 64) -> ViewResult:
+                pt_spp: int = 64, emitter_sampling: str = DEFAULT_EMITTER_SAMPLING,
+                scene: Scene | None = None) -> ViewResult:
     """Render one view: raster queries + ground truth, shaded image, AOVs, ``mi.render`` image.
 
     scene_or_converted: a `Scene` (converted here) or the `MitsubaScene` of `to_mitsuba`
@@ -537,6 +539,8 @@ def render_view(scene_or_converted, camera: Camera, width: int, height: int, *, 
     target_rel_error, min_spp, max_spp, seed: the estimator's settings (`estimate_irradiance`).
     pt_spp: samples per pixel of the conventional image (0: skip it). Its sampler seed is
         derived from `seed`.
+    emitter_sampling, scene: the raster queries' emitter selection (`gi_bench.render.emitters`); ``room``
+        needs the `Scene` (given as `scene_or_converted` or as `scene`), else it is ``power``.
     """
     if not isinstance(view_id, str) or not _VIEW_ID_RE.match(view_id):
         raise ValueError(f"view_id must be a file-name-safe string ([A-Za-z0-9_.-], not starting with '.'), "
@@ -551,6 +555,7 @@ def render_view(scene_or_converted, camera: Camera, width: int, height: int, *, 
     else:
         from gi_bench.render.mitsuba_scene import needs_centring
 
+        scene = scene_or_converted
         converted = to_mitsuba(scene_or_converted, centre=needs_centring(scene_or_converted))
 
     t0 = time.perf_counter()
@@ -569,8 +574,12 @@ def render_view(scene_or_converted, camera: Camera, width: int, height: int, *, 
     cls[hits.valid & is_light] = PIXEL_LIGHT
     cand = np.flatnonzero(cls == PIXEL_QUERY)
 
-    est = estimate_irradiance(converted, hits.p[cand], hits.n[cand], target_rel_error=target_rel_error,
-                              min_spp=min_spp, max_spp=max_spp, seed=seed) if len(cand) else None
+    est = None
+    if len(cand):
+        weights, group = selection_weights(emitter_sampling, converted, scene, hits.p[cand])
+        est = estimate_irradiance(converted, hits.p[cand], hits.n[cand], target_rel_error=target_rel_error,
+                                  min_spp=min_spp, max_spp=max_spp, seed=seed, emitter_weights=weights,
+                                  point_group=group)
     keep_local = np.asarray(est.valid, bool) if est is not None else np.zeros(0, bool)
     cls[cand[~keep_local]] = PIXEL_REJECTED
     kept = cand[keep_local]

@@ -155,3 +155,41 @@ def test_views_expect_path_traced_files_by_the_splits_own_setting():
     flat = Manifest(**{**m.__dict__, "preset_config": {"name": "tiny", "view_pt_spp": 16}})
     assert flat.validate() == ["no sha256 for scenes/train_0000000/views/view_00_pt.exr",
                                "no sha256 for scenes/train_0000000/views/view_00_pt.png"]
+
+
+def _scene_refs(kept, spp_total, median, p95):
+    return {"queries_kept": kept, "spp_total": spp_total, "rel_error_median": median, "rel_error_p95": p95}
+
+
+def test_references_summary_pools_a_splits_scenes():
+    from gi_bench.dataset.manifest import references_summary
+
+    settings = {"target_rel_error": 0.12, "max_spp": 256}
+    s = references_summary(settings, [_scene_refs(100, 9000, 0.08, 0.19), _scene_refs(50, 4000, 0.06, 0.31),
+                                      _scene_refs(70, 5000, 0.07, 0.22)])
+    assert s == {"settings": settings, "scenes": 3, "queries": 220, "samples": 18000, "rel_error_median": 0.07,
+                 "rel_error_p95": 0.22, "rel_error_p95_max": 0.31}
+    assert references_summary(settings, [])["scenes"] == 0
+
+
+def test_validate_checks_the_reference_summaries(tmp_path):
+    from gi_bench.dataset.manifest import references_summary
+
+    m = _dataset(tmp_path)
+    one = references_summary({"target_rel_error": 0.1}, [_scene_refs(10, 100, 0.05, 0.1)])
+    assert m.validate(tmp_path) == []
+    summarized = Manifest(**{**m.__dict__, "references": {"train": one}})
+    assert summarized.validate() == ["references summarizes splits but ground_truth is 'none'"]
+    bad = Manifest(**{**m.__dict__, "ground_truth": "withheld",
+                      "references": {"train": {**one, "scenes": 2}, "test": one, "val": {"scenes": 1}}})
+    assert bad.validate() == [
+        "references summarizes split 'test', which splits does not list",
+        "references of split 'train' counts 2 scenes, splits lists 1",
+        "references of split 'val' lacks settings, queries, samples, rel_error_median, rel_error_p95, "
+        "rel_error_p95_max",
+    ]
+    assert Manifest.from_json(summarized.to_json()).references == {"train": one}
+    text = m.to_json()
+    assert '  "references": {},\n' in text
+    old = Manifest.from_json(text.replace('  "references": {},\n', ""))  # written before the field existed
+    assert old.references == {} and old.validate(tmp_path) == []

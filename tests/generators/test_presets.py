@@ -80,3 +80,24 @@ def test_split_settings_override_one_split_and_refuse_unknown_names():
         dataclasses.replace(tiny, split_settings={"train": {"spp": 4}})
     with pytest.raises(ValueError, match="unknown split"):
         tiny.settings("dev")
+
+
+@pytest.mark.parametrize("name", ["small", "paper", "mega"])
+def test_built_in_budgets_cheap_train_references_precise_evaluation(name):
+    """Train: 12 % target, at most 256 spp, no views; val/test: the preset's precise target and views,
+    fewer surface queries (docs/scenes.md, "Reference budgets per split")."""
+    p = get_preset(name)
+    train, val, test = (p.settings(s) for s in SPLITS)
+    assert (train.target_rel_error, train.max_spp, train.views) == (0.12, 256, 0)
+    assert train.query_points == p.query_points
+    assert val == test
+    assert (val.target_rel_error, val.max_spp, val.views) == (p.reference_target_rel_error, p.reference_max_spp,
+                                                              p.views)
+    assert val.target_rel_error <= 0.03 and val.views > 0 and val.query_points < p.query_points
+    assert get_preset("paper").settings("test").query_points == 131_072
+
+
+def test_tiny_keeps_one_setting_for_every_split():
+    """The CI/demo preset is already cheap: its splits share the preset's values."""
+    tiny = get_preset("tiny")
+    assert tiny.split_settings == {} and tiny.settings("train") == tiny.settings("test")

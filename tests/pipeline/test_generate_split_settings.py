@@ -48,3 +48,36 @@ def test_each_split_is_rendered_at_its_own_settings(split_preset, tmp_path):
     assert len(meta["views"]) == tiny.views and (folder / "views" / "view_00.json").exists()
     gt = read_ground_truth(folder / "ground_truth.parquet")
     assert int(gt["spp"].max()) > TRAIN["max_spp"]  # the val split keeps the preset's precise settings
+
+
+def test_split_setting_flag_overrides_one_split_and_is_part_of_the_dataset(tmp_path):
+    """`--split-setting SPLIT.FIELD=VALUE` lays a value over the preset's split settings; the dataset records it,
+    so a resume without it is refused; bad fields and values are one-line usage errors that write nothing."""
+    from gi_bench.dataset.manifest import Manifest
+    from tests.helpers.cli import gi
+
+    out = tmp_path / "d"
+    r = gi("generate", "--out", out, "--num-scenes", 3, "--no-references", "--split-setting", "val.query_points=300",
+           "--split-setting", "val.views=0")
+    assert r.returncode == 0, r.stderr
+    manifest = Manifest.load(out / "manifest.json")
+    assert manifest.preset == "tiny"
+    assert manifest.preset_config["split_settings"] == {"val": {"query_points": 300, "views": 0}}
+    queries = {sid: len(read_query_table(out / "scenes" / sid / "queries.parquet").query_id)
+               for sid in manifest.scene_ids()}
+    tiny = presets.PRESETS["tiny"]
+    assert queries == {"train_0000000": tiny.query_points, "val_1000000": 300, "test_1100000": tiny.query_points}
+
+    again = gi("generate", "--out", out, "--num-scenes", 3, "--no-references")
+    assert again.returncode == 2 and "a different definition of preset 'tiny'" in again.stderr
+
+    for flag, needle in (("val.spp=3", "unknown keys ['spp']"), ("dev.views=0", "unknown split 'dev'"),
+                         ("train.max_spp=8", "max_spp (8) must be >= min_spp (16)"),
+                         ("test.target_rel_error=2", "target_rel_error must be a number in (0, 1)"),
+                         ("train.views=1.5", "views must be an integer >= 0"),
+                         ("train.max_spp=x", "must be a number"), ("train=3", "expected SPLIT.FIELD=VALUE")):
+        bad = gi("generate", "--out", tmp_path / "bad", "--no-references", "--split-setting", flag)
+        assert bad.returncode == 2 and "Traceback" not in bad.stderr, bad.stderr
+        lines = bad.stderr.strip().splitlines()
+        assert len(lines) == 1 and needle in lines[0], lines
+        assert not (tmp_path / "bad").exists()
