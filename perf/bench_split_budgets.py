@@ -18,8 +18,11 @@ Usage: python perf/bench_split_budgets.py [--subset 16384] [--view-res 64] [--sm
 2. `small` train scene: wall time of `gi-bench generate --preset small --num-scenes 1` (one train
    scene with references, process start-up included) into a fresh folder, median of `--small-repeat`.
 3. Stopping bias at the train setting: `--bias-points` query points of `small` val scene 1,000,000
-   estimated at the train setting with `--bias-seeds` seeds against a fixed-spp reference of 4,096
-   samples per point; the pooled relative bias of the mean and the z-scores of each seed's estimate.
+   estimated at the train setting with `--bias-seeds` seeds, and at a fixed spp of the same mean
+   budget (no stopping rule) with as many seeds, both against one fixed 4,096-spp reference, all with
+   generate's emitter selection; the difference of the two arms' pooled relative deviations is the
+   stopping bias (the reference's own error cancels), and each arm's z-scores show how far its
+   standard errors can be trusted.
 """
 
 from __future__ import annotations
@@ -125,6 +128,7 @@ def stopping_bias(points: int, seeds: int) -> dict:
     difference of the two cancels the reference's own error."""
     from gi_bench.generators import generate_scene, get_preset, scene_rng
     from gi_bench.points import sample_query_points
+    from gi_bench.render.emitters import DEFAULT_EMITTER_SAMPLING, selection_weights
     from gi_bench.render.estimator import estimate_irradiance
     from gi_bench.render.mitsuba_scene import to_mitsuba
 
@@ -135,7 +139,10 @@ def stopping_bias(points: int, seeds: int) -> dict:
     q = sample_query_points(scene, points, scene_rng("small", 0, index, "query_points")).values
     ms = to_mitsuba(scene)
     p, n = q[:, :3], q[:, 3:6]
-    ref = estimate_irradiance(ms, p, n, target_rel_error=1e-9, min_spp=4096, max_spp=4096, seed=1)
+    # every arm (and the reference) with the emitter selection that generate uses
+    w, g = selection_weights(DEFAULT_EMITTER_SAMPLING, ms, scene, p)
+    ref = estimate_irradiance(ms, p, n, target_rel_error=1e-9, min_spp=4096, max_spp=4096, seed=1,
+                              emitter_weights=w, point_group=g)
     ok = ref.valid & (ref.irradiance @ LUM > 0)
     y_ref = ref.irradiance[ok].astype(np.float64) @ LUM
     se_ref = np.sqrt((ref.stderr[ok].astype(np.float64) ** 2) @ LUM**2)
@@ -146,10 +153,10 @@ def stopping_bias(points: int, seeds: int) -> dict:
         for s in range(seeds):
             if arm == "adaptive":
                 est = estimate_irradiance(ms, p, n, target_rel_error=st.target_rel_error, min_spp=st.min_spp,
-                                          max_spp=st.max_spp, seed=100 + s)
+                                          max_spp=st.max_spp, seed=100 + s, emitter_weights=w, point_group=g)
             else:
                 est = estimate_irradiance(ms, p, n, target_rel_error=1e-9, min_spp=fixed_spp, max_spp=fixed_spp,
-                                          seed=200 + s)
+                                          seed=200 + s, emitter_weights=w, point_group=g)
             y = est.irradiance[ok].astype(np.float64) @ LUM
             se = np.sqrt((est.stderr[ok].astype(np.float64) ** 2) @ LUM**2)
             rel.append(float((y - y_ref).sum() / y_ref.sum()))
@@ -164,6 +171,7 @@ def stopping_bias(points: int, seeds: int) -> dict:
                      "within_2sigma": float((np.abs(z) <= 2).mean())}
     diff = np.array(arms["adaptive"]["rel_vs_reference"]) - np.array(arms["fixed"]["rel_vs_reference"])
     return {"points": int(ok.sum()), "seeds": seeds, "scene": f"val_{index:07d}", "reference_spp": 4096,
+            "emitter_sampling": DEFAULT_EMITTER_SAMPLING,
             "fixed_spp": fixed_spp, "arms": arms, "stopping_bias": float(diff.mean()),
             "stopping_bias_se": float(np.sqrt(np.var(arms["adaptive"]["rel_vs_reference"], ddof=1) / seeds
                                               + np.var(arms["fixed"]["rel_vs_reference"], ddof=1) / seeds))}

@@ -22,6 +22,11 @@ On the first `--scenes` `small` val scenes, `--queries` query points each (probe
    samples(lever) where the lever's e95 is no worse (conservative: the lever is also more precise);
    and samples(uniform) / the fewest samples of a lever run at any of `--targets` whose e95 is at
    most uniform's (a lower bound of the saving when the loosest target still reaches it).
+4. Bias of those RQMC samplers where paths are long: a closed furnace box (six inward walls of albedo 0.5
+   emitting radiance 1, so E = 2π everywhere), 60 points, 1,024 samples per point in sequences of 16
+   (``sample_count`` 16, one sequence per 16 lanes), `--furnace-seeds` seeds: the mean against 2π,
+   with its standard error from the spread over seeds and points, for ``independent``, ``multijitter``,
+   ``ldsampler`` and ``stratified``.
 Sample counts depend only on the seeds, not on the machine.
 """
 
@@ -168,6 +173,49 @@ def adaptive_target(pts: Points, targets: list[float]) -> dict:
     return out
 
 
+def furnace_bias(seeds: int) -> dict:
+    from gi_bench.render import estimator as E
+    from gi_bench.render.backend import load_mitsuba
+
+    mi = load_mitsuba()[0]
+    albedo = 0.5
+    walls = {}
+    faces = [((0, 0, -1), (0, 0, 1)), ((0, 0, 1), (0, 0, -1)), ((-1, 0, 0), (1, 0, 0)), ((1, 0, 0), (-1, 0, 0)),
+             ((0, -1, 0), (0, 1, 0)), ((0, 1, 0), (0, -1, 0))]
+    rng = np.random.default_rng(0)
+    ps, ns = [], []
+    for i, (c, nrm) in enumerate(faces):
+        nrm = np.array(nrm, float)
+        axis = np.eye(3)[int(np.argmin(np.abs(nrm)))]
+        u = axis - nrm * (axis @ nrm)
+        u /= np.linalg.norm(u)
+        v = np.cross(nrm, u)
+        m = np.eye(4)
+        m[:3, 0], m[:3, 1], m[:3, 2], m[:3, 3] = u, v, nrm, c
+        walls[f"wall{i}"] = {"type": "rectangle", "to_world": mi.ScalarTransform4f(m.tolist()),
+                             "bsdf": {"type": "diffuse", "reflectance": {"type": "rgb", "value": [albedo] * 3}},
+                             "emitter": {"type": "area", "radiance": {"type": "rgb", "value": [1.0] * 3}}}
+        st = rng.uniform(-0.9, 0.9, (10, 2))
+        ps.append(np.asarray(c, float) + st[:, :1] * u + st[:, 1:] * v)
+        ns.append(np.tile(nrm, (10, 1)))
+    scene = mi.load_dict({"type": "scene", **walls})
+    p, n = np.concatenate(ps), np.concatenate(ns)
+    tracer = E._Tracer(scene)
+    _, le, rho, _ = tracer.probe(p, n)
+    expected = 2 * math.pi
+    out = {}
+    for kind in ("independent", "multijitter", "ldsampler", "stratified"):
+        if kind == "independent":
+            tracer.sampler = mi.load_dict({"type": "independent"})
+        else:
+            tracer.sampler = mi.load_dict({"type": kind, "sample_count": 16})
+            tracer.sampler.set_samples_per_wavefront(16)
+        means = np.array([tracer.sample(p, n, le, rho, 1024, 700 + s)[0].mean(1) / 1024 for s in range(seeds)])
+        out[kind] = {"relative_bias": float(means.mean() / expected - 1),
+                     "se": float(means.std(ddof=1) / math.sqrt(means.size) / expected)}
+    return out
+
+
 def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--scenes", type=int, default=6)
@@ -176,7 +224,14 @@ def main() -> None:
     ap.add_argument("--rqmc-spp", type=int, default=64)
     ap.add_argument("--rqmc-replicates", type=int, default=16)
     ap.add_argument("--targets", default="0.03,0.035,0.04,0.05,0.06")
+    ap.add_argument("--furnace-seeds", type=int, default=20)
+    ap.add_argument("--only-furnace", action="store_true", help="run part 4 only")
     args = ap.parse_args()
+    if args.only_furnace:
+        furnace = furnace_bias(args.furnace_seeds)
+        print(furnace, flush=True)
+        emit({"bench": "variance", "furnace": furnace})
+        return
     warnings.simplefilter("ignore")
     from gi_bench.generators import get_preset
 
@@ -213,6 +268,7 @@ def main() -> None:
             "samples_same_settings": sum(r["adaptive"][m]["samples_same_settings"] for r in rows),
             "e95_uniform": [r["adaptive"]["uniform"]["e95"] for r in rows],
             "e95_same_settings": [r["adaptive"][m]["e95_same_settings"] for r in rows]}
+    summary["furnace"] = furnace_bias(args.furnace_seeds)
     print(summary, flush=True)
     emit({"bench": "variance", "scenes": args.scenes, "queries": args.queries, "spp": args.spp,
           "rqmc_spp": args.rqmc_spp, "rqmc_replicates": args.rqmc_replicates, "rows": rows, "summary": summary})

@@ -81,3 +81,26 @@ def test_split_setting_flag_overrides_one_split_and_is_part_of_the_dataset(tmp_p
         lines = bad.stderr.strip().splitlines()
         assert len(lines) == 1 and needle in lines[0], lines
         assert not (tmp_path / "bad").exists()
+
+
+@pytest.mark.slow
+def test_train_works_unchanged_on_a_cheap_train_split(tmp_path):
+    """A train split with noisy references and no views (the cheap budget) trains like any other, views asked for
+    or not; val keeps its views and precise references."""
+    from tests.helpers.cli import gi
+
+    data = tmp_path / "d"
+    cheap = ["--split-setting", "train.views=0", "--split-setting", "train.target_rel_error=0.3",
+             "--split-setting", "train.min_spp=4", "--split-setting", "train.max_spp=16"]
+    r = gi("generate", "--out", data, "--num-scenes", 3, *cheap)
+    assert r.returncode == 0, r.stderr
+    train_meta = json.loads((data / "scenes" / "train_0000000" / "meta.json").read_text())
+    assert train_meta["views"] == [] and train_meta["references"]["spp_max"] <= 16
+    assert json.loads((data / "scenes" / "val_1000000" / "meta.json").read_text())["views"]
+    for extra in ([], ["--include-views"]):
+        out = tmp_path / f"run{len(extra)}" / "model.pt"
+        t = gi("train", "--data", data, "--model", "lte", "--preset", "tiny", "--steps", 2, "--out", out,
+               "--device", "cpu", "--val-every", 2, "--queries-per-scene", 512, *extra)
+        assert t.returncode == 0, t.stderr
+        rows = (out.parent / "log.csv").read_text().strip().splitlines()
+        assert rows[-1].split(",")[0] == "2" and rows[-1].split(",")[4] != ""  # step 2 with a val loss
