@@ -108,6 +108,7 @@ class _Tracer:
         self.mi, self.dr, self.scene = mi, dr, scene
         self.integrator = mi.load_dict({"type": "path", "max_depth": -1, "rr_depth": RR_DEPTH})
         self.sampler = mi.load_dict({"type": "independent"})
+        self._params = None  # mi.traverse of the scene, once emitter_weight_keys has run
 
     def emitter_weight_keys(self) -> list[str]:
         """The `mi.traverse` keys of the emitters' ``sampling_weight``, in ``scene.emitters()`` order."""
@@ -122,6 +123,10 @@ class _Tracer:
             keys.append(match[0])
         self._params = params
         return keys
+
+    def emitter_weights(self, keys: list[str]) -> np.ndarray:
+        """[K] the current selection weights of the emitters named by `keys` (`emitter_weight_keys`)."""
+        return np.array([float(np.asarray(self._params[k]).ravel()[0]) for k in keys])
 
     def set_emitter_weights(self, keys: list[str], weights: np.ndarray) -> None:
         """Set each emitter's selection weight (Mitsuba picks emitter k with probability w_k / Σw)."""
@@ -371,11 +376,10 @@ def estimate_irradiance(mi_scene, points: np.ndarray, normals: np.ndarray, *, ta
         return _estimate(tracer, p, n, target_rel_error, min_spp, max_spp, seed, batch_lanes, glossy, schedule,
                          stop_on, group, t_start)
     keys = tracer.emitter_weight_keys()
-    saved = np.array([tracer._params[k] for k in keys], np.float64).ravel()
-    tracer.weights = (keys, weights)
+    saved = tracer.emitter_weights(keys)
     try:
         return _estimate(tracer, p, n, target_rel_error, min_spp, max_spp, seed, batch_lanes, glossy, schedule,
-                         stop_on, group, t_start)
+                         stop_on, group, t_start, weights=weights, keys=keys)
     finally:
         tracer.set_emitter_weights(keys, saved)
 
@@ -401,9 +405,9 @@ def _check_emitter_weights(weights, group, m: int, emitters: int) -> tuple[np.nd
 
 
 def _estimate(tracer: _Tracer, p, n, target_rel_error, min_spp, max_spp, seed, batch_lanes, glossy, schedule,
-              stop_on, point_group, t_start) -> IrradianceEstimate:
+              stop_on, point_group, t_start, weights: np.ndarray | None = None,
+              keys: list[str] | None = None) -> IrradianceEstimate:
     m = len(p)
-    keys, weights = getattr(tracer, "weights", (None, None))
     current = [-1]
 
     def use_group(g: int) -> None:
