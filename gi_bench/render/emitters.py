@@ -25,6 +25,7 @@ import math
 
 import numpy as np
 
+from gi_bench.render.estimator import LUMINANCE
 from gi_bench.render.mitsuba_scene import MitsubaScene
 from gi_bench.scene import Scene
 
@@ -32,7 +33,6 @@ EMITTER_SAMPLING = ("uniform", "power", "room")
 DEFAULT_EMITTER_SAMPLING = "room"  # measured best (perf/RESULTS.md); "power" where rooms are unknown
 OTHER_ROOM = 0.1  # weight factor of a light in another room than the point's (measured: 0.1 beat 0.02)
 ROOM_TOLERANCE = 1e-3  # m: a point this far outside a room's interior box still counts as inside it
-LUMINANCE = np.array([0.2126, 0.7152, 0.0722])
 
 
 def emitter_table(converted: MitsubaScene, scene: Scene | None = None) -> tuple[np.ndarray, np.ndarray]:

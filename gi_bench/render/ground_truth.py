@@ -16,11 +16,9 @@ from dataclasses import asdict, dataclass, field
 import numpy as np
 
 from gi_bench.render.emitters import DEFAULT_EMITTER_SAMPLING, EMITTER_SAMPLING, selection_weights
-from gi_bench.render.estimator import REJECT_REASONS, estimate_irradiance
+from gi_bench.render.estimator import LUMINANCE, REJECT_REASONS, estimate_irradiance
 from gi_bench.render.mitsuba_scene import FAR_FROM_ORIGIN, _reach, to_mitsuba
 from gi_bench.scene import Scene
-
-LUMINANCE = np.array([0.2126, 0.7152, 0.0722])
 
 
 @dataclass(frozen=True)
