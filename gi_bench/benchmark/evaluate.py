@@ -599,7 +599,7 @@ def _load_partial(partial: Path, sid: str) -> tuple[np.ndarray, np.ndarray, dict
 
 def _dataset_block(info) -> dict:
     m = info.manifest
-    return {"format_version": m.format_version, "manifest_sha256": info.manifest_sha256, "preset": m.preset,
+    return {"format_version": m.format_version, **info.hashes(), "preset": m.preset,
             "seed": int(m.seed), "num_scenes": int(m.num_scenes), "split": info.split}
 
 

@@ -14,6 +14,19 @@ The page needs no server and no network: CSS and JavaScript are inlined (sources
 (so it works from ``file://`` without ``fetch``). The table's rows and formatted cells are written
 here, so the page reads fine without JavaScript too; the script only reorders rows.
 
+The HTML comes from Jinja2 templates (``gi_bench/benchmark/site/templates/*.html.j2``, package data)
+rendered with autoescaping on and undefined names an error: this module builds plain values (view
+models) and never markup, so a method name, description or CSV cell from a results file is text on
+the page, whatever it holds. Only the package's own CSS/JS and the embedded JSON (`embed_json`) are
+inserted unescaped.
+
+Intervals and marks: where results.json has ``ci95`` blocks (gi-bench score writes them), each metric
+cell shows the 95 % bootstrap interval of its mean under it; older files show none. ▲/▼ marks
+compare a method scene by scene (`gi_bench.metrics.intervals.paired_difference`, over the scenes
+both have, at least 2) with the best constant-baseline entry of that metric ("C") and with the
+method directly above it in the default ranking ("A"); a mark appears where the paired 95 %
+interval of the mean difference excludes 0. See docs/metrics.md, "Intervals and significance marks".
+
 Sorting: numbers numerically, ``"inf"`` as +infinity, ``"-inf"`` as -infinity, ``null`` always last;
 the first click on a header puts the best first (respecting ``higher_is_better``), a second click
 reverses. The page opens ranked by the first metric.
@@ -21,14 +34,14 @@ reverses. The page opens ranked by the first metric.
 The site is built in a scratch sibling folder and renamed into place in one step, so SITE_DIR is
 either the old site or the new one, never half of either.
 
-Only the standard library and `gi_bench.errors` are imported at module level: the CLI imports
-this module at start-up.
+At module level only the standard library, Jinja2 and light gi-bench helpers are imported (no numpy:
+the interval code is imported where the marks are computed).
 """
 
 from __future__ import annotations
 
 import csv
-import html
+import functools
 import json
 import math
 import os
@@ -38,6 +51,9 @@ from dataclasses import dataclass, field
 from importlib import resources
 from pathlib import Path
 from typing import Any
+
+from jinja2 import Environment, PackageLoader, StrictUndefined
+from markupsafe import Markup
 
 from gi_bench import __version__
 from gi_bench.errors import UsageError
@@ -61,6 +77,11 @@ MARKER_KIND = "gi-bench-leaderboard"
 MARKER_VERSION = 1
 DATA_ELEMENT_ID = "leaderboard-data"
 TABLE_ELEMENT_ID = "leaderboard"
+PAGE_TEMPLATE = "page.html.j2"  # in gi_bench/benchmark/site/templates/, with the partials it includes
+# `gi_bench.baselines.constant.MODEL_NAME`, the name `gi-bench evaluate --model constant` writes (not imported: that
+# module needs torch); the built-in constant's description starts with _CONSTANT_DESCRIPTION (a test checks both)
+CONSTANT_MODEL_NAME = "constant"
+_CONSTANT_DESCRIPTION = "built-in anchor: irradiance"
 
 TRADEOFF_FILES = ("tradeoff.json", "tradeoff.csv", "tradeoff.png")
 SCALING_FILES = ("scaling.csv", "scaling.png")
@@ -71,6 +92,7 @@ _CSV_ROWS_SHOWN = 200
 # Display names and defaults for the metrics gi-bench computes; others are shown by their key.
 METRIC_LABELS = {
     "relmse": "relMSE",
+    "relmse_corrected": "relMSE corrected",
     "smape": "SMAPE",
     "log_l1": "log-L1",
     "log_rmse": "RMSE log1p",
@@ -81,7 +103,7 @@ METRIC_LABELS = {
     "lpips": "LPIPS",
 }
 _DEFAULT_HIGHER_IS_BETTER = {
-    "relmse": False, "smape": False, "log_l1": False, "log_rmse": False, "psnr_log1p": True,
+    "relmse": False, "relmse_corrected": False, "smape": False, "log_l1": False, "log_rmse": False, "psnr_log1p": True,
     "psnr_tonemapped": True, "ssim_tonemapped": True, "hdr_flip": False, "lpips": False,
 }
 _TRADEOFF_COLUMNS = {  # known keys of a tradeoff.json model entry, in display order
@@ -96,10 +118,6 @@ _TRADEOFF_COLUMNS = {  # known keys of a tradeoff.json model entry, in display o
 
 
 # --- small helpers -------------------------------------------------------------------------------
-
-
-def _esc(value: Any) -> str:
-    return html.escape(str(value), quote=True)
 
 
 def _is_number(value: Any) -> bool:
@@ -236,14 +254,16 @@ def _load_results(paths: list[Path]) -> list[_Entry]:
                              "rewrite it with gi-bench score")
         entries.append(_Entry(path=path, doc=doc))
 
+    field_name = dataset_identity_field([e.doc for e in entries])
     identities = {}
     for entry in entries:
-        key = (entry.doc["dataset"]["manifest_sha256"], entry.doc["dataset"]["split"])
+        key = (entry.doc["dataset"][field_name], entry.doc["dataset"]["split"])
         identities.setdefault(key, []).append(entry.path)
     if len(identities) > 1:
+        what = "inputs" if field_name == "inputs_sha256" else "manifest"
         groups = "; ".join(
             f"{', '.join(repr(p.name if p.name != 'results.json' else str(p)) for p in group)} "
-            f"(manifest {sha[:12]}…, split {split})"
+            f"({what} {sha[:12]}…, split {split})"
             for (sha, split), group in identities.items()
         )
         raise UsageError(f"the results are for different datasets or splits: {groups}; "
@@ -251,6 +271,14 @@ def _load_results(paths: list[Path]) -> list[_Entry]:
 
     _label_entries(entries)
     return entries
+
+
+def dataset_identity_field(docs: list[dict]) -> str:
+    """Which `dataset` field says that results files are of the same dataset: "inputs_sha256" (machine-independent)
+    when every file has it, else "manifest_sha256" (older files have only that; it also changes with the machine
+    that generated the dataset, so results of one dataset made on two machines group only by inputs_sha256)."""
+    has_inputs = all(isinstance(nested_get(d, "dataset", "inputs_sha256"), str) for d in docs)
+    return "inputs_sha256" if docs and has_inputs else "manifest_sha256"
 
 
 def _label_entries(entries: list[_Entry]) -> None:
@@ -381,6 +409,123 @@ def _best_slugs(rows: list[dict], col: dict) -> set[str]:
     return {s for s, v in scored if v == best}
 
 
+# --- intervals and paired comparisons ------------------------------------------------------------
+#
+# results.json (gi-bench score) may carry, beside each `mean`, a `ci95` {metric: [lo, hi]}: the percentile-bootstrap
+# 95 % interval of the mean over scenes (its `bootstrap` block says how it was made). Older files have none; their
+# cells show no interval. The marks compare two methods scene by scene with
+# `gi_bench.metrics.intervals.paired_difference` (imported where used: it needs numpy, and this module stays light).
+
+
+def is_constant_baseline(model: Any) -> bool:
+    """Whether a results file's `model` block is gi-bench's constant baseline: the built-in anchor of
+    `gi-bench evaluate --model constant` (named `CONSTANT_MODEL_NAME`, also when renamed with --name: its description
+    says so) or a checkpoint of the constant model (description "... (model 'constant')")."""
+    if not isinstance(model, dict):
+        return False
+    desc = model.get("description")
+    desc = desc if isinstance(desc, str) else ""
+    return (model.get("name") == CONSTANT_MODEL_NAME or desc.startswith(_CONSTANT_DESCRIPTION)
+            or desc.endswith(f"(model {CONSTANT_MODEL_NAME!r})"))
+
+
+def _ci(block: Any, metric: str) -> tuple[float, float] | None:
+    """The `ci95` interval of `metric` in a `metrics` / `noise_floors` block: (lo, hi), or None when the file has
+    none (older files), it is null (fewer than 2 scenes) or it is not two finite numbers in order."""
+    value = nested_get(block, "ci95", metric) if isinstance(block, dict) else None
+    if isinstance(value, list) and len(value) == 2 and all(_is_number(v) for v in value) and value[0] <= value[1]:
+        return float(value[0]), float(value[1])
+    return None
+
+
+def _scene_values(per_scene: dict, metric: str) -> dict:
+    return {sid: scores.get(metric) for sid, scores in per_scene.items() if isinstance(scores, dict)}
+
+
+def _paired(row: dict, other: dict, col: dict) -> dict | None:
+    """`row` against `other` on `col`'s metric over the scenes both have: the paired difference (row − other), with
+    `better` True/False where it is significant (by the column's direction), None where not; None when fewer than
+    2 common scenes have a value in both."""
+    from gi_bench.metrics.intervals import paired_difference
+    from gi_bench.metrics.query import MetricInputError
+
+    metric = col["metric"]
+    a, b = _scene_values(row["per_scene"], metric), _scene_values(other["per_scene"], metric)
+    try:
+        result = paired_difference(a, b, metric=metric)
+    except MetricInputError:  # fewer than 2 scenes with a value in both
+        return None
+    except UsageError:  # a metric gi-bench does not know: only infinite values are clipped
+        try:
+            result = paired_difference(a, b)
+        except MetricInputError:
+            return None
+    better = None
+    if result["significant"]:
+        better = result["mean_diff"] > 0 if col["higher_is_better"] else result["mean_diff"] < 0
+    return {"against": other["label"], "slug": other["slug"], "mean_diff": result["mean_diff"],
+            "ci95": list(result["ci95"]), "scenes": result["scenes"], "significant": result["significant"],
+            "better": better}
+
+
+def _comparisons(rows: list[dict], metric_columns: list[dict], ranked: bool) -> None:
+    """Set each row's `vs_constant` and `vs_above`: {metric: `_paired` result or None}.
+
+    vs_constant: against the best constant entry of that metric (by its mean; none for that entry itself);
+    vs_above: against the row directly above in `rows`' order, when `ranked` (the page's default ranking)."""
+    constants = [r for r in rows if r["is_constant"]]
+    for row in rows:
+        row["vs_constant"], row["vs_above"] = {}, {}
+    for col in metric_columns:
+        if col["higher_is_better"] is None:
+            continue
+        metric, key = col["metric"], col["key"]
+        scored = [(i, r) for i, r in enumerate(constants) if _score(r["cells"].get(key)) is not None]
+        best = min(scored, key=lambda ir: _rank_key(ir[1]["cells"], col, ir[0]))[1] if scored else None
+        for i, row in enumerate(rows):
+            if best is not None and row is not best:
+                row["vs_constant"][metric] = _paired(row, best, col)
+            if ranked and i > 0:
+                row["vs_above"][metric] = _paired(row, rows[i - 1], col)
+
+
+def _fmt_diff(value: float) -> str:
+    return "0" if value == 0 else f"{value:+.3g}"
+
+
+def _marks(row: dict, metric: str, ranked_by: str) -> list[dict]:
+    """The ▲/▼ marks of one metric cell: one per significant comparison."""
+    marks = []
+    for against, tag, role in (("vs_constant", "C", "the best constant entry"),
+                               ("vs_above", "A", f"the method above in the ranking by {ranked_by}")):
+        cmp = row[against].get(metric)
+        if cmp is None or cmp["better"] is None:
+            continue
+        lo, hi = cmp["ci95"]
+        word = "better" if cmp["better"] else "worse"
+        title = (f"significantly {word} than {cmp['against']} ({role}): mean difference {_fmt_diff(cmp['mean_diff'])}"
+                 f" [{_fmt_diff(lo)}, {_fmt_diff(hi)}] over {cmp['scenes']} scenes")
+        marks.append({"symbol": "▲" if cmp["better"] else "▼", "tag": tag, "title": title,
+                      "classes": ["mark", word, "vs-constant" if tag == "C" else "vs-above"]})
+    return marks
+
+
+def _interval_text(ci: tuple[float, float] | None) -> str | None:
+    return None if ci is None else f"[{fmt_value(ci[0])}, {fmt_value(ci[1])}]"
+
+
+def _bootstrap_text(entries: list[_Entry]) -> str | None:
+    """How the intervals were made, from the first results file with a `bootstrap` block."""
+    block = next((e.doc["bootstrap"] for e in entries if isinstance(e.doc.get("bootstrap"), dict)), None)
+    if block is None:
+        return None
+    level = block.get("level")
+    level_text = f", level {fmt_value(level)}" if _is_number(level) and level != 0.95 else ""
+    return (f"{block.get('method', 'percentile')} bootstrap over {block.get('unit', 'scene')}s, "
+            f"{fmt_value(block.get('resamples'))} resamples, seed {fmt_value(block.get('seed'))}{level_text}")
+
+
+
 # --- assets --------------------------------------------------------------------------------------
 
 
@@ -474,105 +619,93 @@ def _collect_tradeoff(folder: Path | None, assets: _Assets) -> dict | None:
     return info
 
 
-# --- HTML ----------------------------------------------------------------------------------------
+# --- HTML: view models for the templates in site/templates/ -------------------------------------
+#
+# The page is rendered by Jinja2 with autoescaping on for every template, so any text from a results file (method
+# names, descriptions, scene ids, CSV cells) is escaped where it is written; nothing here builds markup. The only
+# values marked safe are the package's own CSS and JavaScript (checked to hold no closing tag) and the embedded
+# JSON (`embed_json`: no "<", ">" or "&").
 
 
-def _header_cell(col: dict, index: int, sort_dir: str | None) -> str:
-    hib = col.get("higher_is_better")
-    arrow = ""
-    if hib is True:
-        arrow = '<span class="dir" title="higher is better">↑</span>'
-    elif hib is False:
-        arrow = '<span class="dir" title="lower is better">↓</span>'
-    tip = col.get("description") or ""
-    if hib is not None:
-        tip = f"{tip} ({'higher' if hib else 'lower'} is better)".strip()
-    unit = col.get("unit") or ""
-    unit_html = f'<span class="unit">{_esc(unit)}</span>' if unit not in ("", "1", "bytes", "s") else ""
-    cls = "sortable" + (" text" if col["type"] == "text" else "")
-    aria = f' aria-sort="{sort_dir}"' if sort_dir else ""
-    return (f'<th scope="col" class="{cls}" data-col="{index}" data-key="{_esc(col["key"])}" tabindex="0" '
-            f'title="{_esc(tip)}"{aria}>{_esc(col["label"])}{arrow}<span class="sort-mark"></span>{unit_html}</th>')
+@dataclass
+class _Cell:
+    """A cell of a plain table: `text` as is, `num` in a number span, `missing` greyed; `floor` under it."""
+
+    text: str | None = None
+    num: str | None = None
+    missing: str | None = None
+    floor: str | None = None
 
 
-def _metric_cell(value: Any, floor: Any, best: bool, key: str) -> str:
-    classes = [c for c, on in (("best", best), ("missing", value is None)) if on]
-    floor_html = f'<span class="floor">(floor {_esc(fmt_value(floor))})</span>' if floor is not None else ""
-    cls = f' class="{" ".join(classes)}"' if classes else ""
-    return f'<td{cls} data-key="{_esc(key)}"><span class="num">{_esc(fmt_value(value))}</span>{floor_html}</td>'
+def _cell_classes(best: bool, missing: bool) -> list[str]:
+    return [c for c, on in (("best", best), ("missing", missing)) if on]
 
 
-def _main_table(rows: list[dict], columns: list[dict], sort_col: int | None, sort_dir: str | None) -> str:
-    parts = ['<div class="table-wrap"><table id="leaderboard" class="leaderboard">', "<thead><tr>"]
+def _table_view(rows: list[dict], columns: list[dict], sort_col: int | None, sort_dir: str | None) -> dict:
+    ranked_by = columns[sort_col]["label"] if sort_col is not None else None
+    headers = []
     for i, col in enumerate(columns):
-        parts.append(_header_cell(col, i, sort_dir if i == sort_col else None))
-    parts.append("</tr></thead><tbody>")
+        hib = col.get("higher_is_better")
+        tip = col.get("description") or ""
+        if hib is not None:
+            tip = f"{tip} ({'higher' if hib else 'lower'} is better)".strip()
+        unit = col.get("unit") or ""
+        headers.append({"index": i, "key": col["key"], "label": col["label"], "hib": hib, "tip": tip,
+                        "unit": unit if unit not in ("", "1", "bytes", "s") else "", "text": col["type"] == "text",
+                        "sort": sort_dir if i == sort_col else None})
     best = {col["key"]: _best_slugs(rows, col) for col in columns}
+    body = []
     for order, row in enumerate(rows):
         cells, slug = row["cells"], row["slug"]
-        parts.append(f'<tr data-slug="{_esc(slug)}" data-order="{order}">')
+        out = []
         for col in columns:
             key = col["key"]
             value = cells.get(key)
             is_best = slug in best[key]
             if key == "method":
-                version = _esc(row["version"])
-                parts.append(f'<th scope="row" class="text" data-key="method"><a href="#method-{_esc(slug)}">'
-                             f'{_esc(row["label"])}</a><span class="version">{version}</span></th>')
+                out.append({"kind": "method"})
             elif key.startswith("metric:"):
-                parts.append(_metric_cell(value, row["floors"].get(col["metric"]), is_best, key))
+                metric = col["metric"]
+                floor, ci, floor_ci = row["floors"].get(metric), row["ci95"][metric], row["floor_ci95"][metric]
+                n = sum(1 for v in _scene_values(row["per_scene"], metric).values() if v is not None)
+                out.append({"kind": "metric", "key": key, "num": fmt_value(value),
+                            "classes": _cell_classes(is_best, value is None),
+                            "floor": fmt_value(floor) if floor is not None else None,
+                            "floor_title": None if floor_ci is None else
+                            f"noise floor {fmt_value(floor)}, 95 % interval {_interval_text(floor_ci)}",
+                            "ci": _interval_text(ci),
+                            "ci_title": None if ci is None else
+                            f"95 % interval of the mean over {n} scenes (bootstrap): {_interval_text(ci)}",
+                            "marks": _marks(row, metric, ranked_by or "")})
             elif key == "hardware":
-                device = row.get("device")
-                dev = f'<span class="hw-device">{_esc(device)}</span>' if device else ""
-                parts.append(f'<td class="text" data-key="hardware">{_esc(value or "—")}{dev}</td>')
+                out.append({"kind": "hardware", "text": value or "—", "device": row.get("device")})
             else:
                 text = {"peak_memory": fmt_bytes, "parameters": fmt_count}.get(key, fmt_seconds)(value)
-                classes = " ".join(c for c, on in (("best", is_best), ("missing", value is None)) if on)
-                cls = f' class="{classes}"' if classes else ""
-                parts.append(f'<td{cls} data-key="{_esc(key)}"><span class="num">{_esc(text)}</span></td>')
-        parts.append("</tr>")
-    parts.append("</tbody></table></div>")
-    return "".join(parts)
+                out.append({"kind": "number", "key": key, "num": text,
+                            "classes": _cell_classes(is_best, value is None), "floor": None, "floor_title": None,
+                            "ci": None, "ci_title": None, "marks": []})
+        body.append({"slug": slug, "order": order, "label": row["label"], "version": row["version"], "cells": out})
+    return {"headers": headers, "rows": body}
 
 
-def _simple_table(header: list[str], rows: list[list[str]], cls: str = "") -> str:
-    head = "".join(f'<th scope="col"{" class=text" if i == 0 else ""}>{h}</th>' for i, h in enumerate(header))
-    body = "".join("<tr>" + "".join(f'<td{" class=text" if i == 0 else ""}>{c}</td>' for i, c in enumerate(r))
-                   + "</tr>" for r in rows)
-    return f'<div class="table-wrap"><table class="{cls}"><thead><tr>{head}</tr></thead><tbody>{body}</tbody>' \
-           f"</table></div>"
-
-
-def _notes_html(notes: list[str]) -> str:
-    return "".join(f'<p class="note">{_esc(n)}</p>' for n in notes)
-
-
-def _csv_details(info: dict, name: str) -> str:
+def _csv_view(info: dict, name: str) -> dict | None:
     if not info.get("csv"):
-        return ""
-    header, rows, total = info.get("csv_header", []), info.get("csv_rows", []), info.get("csv_total_rows", 0)
-    shown = f" (first {len(rows)} of {total})" if total > len(rows) else ""
-    table = _simple_table([_esc(h) for h in header], [[_esc(c) for c in r] for r in rows], "data") if header else ""
-    plural = "s" if total != 1 else ""
-    return (f'<details><summary>Data: <a href="{_esc(info["csv"])}">{_esc(name)}</a>, {total} row{plural}{shown}'
-            f"</summary>{table}</details>")
+        return None
+    header, rows = info.get("csv_header", []), info.get("csv_rows", [])
+    return {"href": info["csv"], "name": name, "total": info.get("csv_total_rows", 0), "header": list(header),
+            "rows": [[_Cell(text=c) for c in r] for r in rows]}
 
 
-def _tradeoff_html(info: dict | None) -> str:
+def _tradeoff_view(info: dict | None) -> dict | None:
     if info is None:
-        return ""
-    parts = ['<section id="tradeoff"><h2>Run time against error</h2>']
+        return None
     summary = info.get("summary")
     metric = nested_get(summary, "metric") if isinstance(summary, dict) else None
-    metric_label = METRIC_LABELS.get(str(metric), str(metric)) if metric else "error"
-    if info["plot"]:
-        parts.append(
-            f'<figure class="plot"><img id="tradeoff-plot" src="{_esc(info["plot"])}" alt="Run time against '
-            f'{_esc(metric_label)}, path tracing and models"><figcaption><b>Run time against error.</b> Mitsuba path '
-            f"tracing of the split's views at 1, 2, 4, … samples per pixel up to the reference's budget (wall time, "
-            f"{_esc(metric_label)} against the reference), and each model's inference time (encoder + decoder) "
-            "against its error; log-log axes, lower left is better.</figcaption></figure>")
-    parts.append(_notes_html(info["notes"]))
+    view: dict[str, Any] = {
+        "plot": info["plot"], "notes": info["notes"], "models": None, "unexpected": None, "extra": [],
+        "metric_label": METRIC_LABELS.get(str(metric), str(metric)) if metric else "error",
+        "csv": _csv_view(info, "tradeoff.csv"),
+    }
     if isinstance(summary, dict):
         models = summary.get("models")
         if isinstance(models, list) and all(isinstance(m, dict) and "name" in m for m in models):
@@ -583,11 +716,10 @@ def _tradeoff_html(info: dict | None) -> str:
                 keys.extend(k for k in entry if k not in keys)
             known = list(_TRADEOFF_COLUMNS)
             keys.sort(key=lambda k: (known.index(k) if k in known else len(known), k))
-            labels = {**_TRADEOFF_COLUMNS, "error": f"Error ({metric_label})"}
-            header = ["Model"] + [_esc(labels.get(k, k)) for k in keys]
+            labels = {**_TRADEOFF_COLUMNS, "error": f"Error ({view['metric_label']})"}
             rows = []
             for name, entry in models.items():
-                row = [_esc(name)]
+                row = [_Cell(text=name)]
                 for k in keys:
                     v = entry.get(k)
                     text = fmt_value(v)
@@ -595,168 +727,98 @@ def _tradeoff_html(info: dict | None) -> str:
                         text = f"{v:.3g}×"
                     elif k.endswith("_s") and _is_number(v):
                         text = fmt_seconds(v)
-                    row.append(f'<span class="num">{_esc(text)}</span>' if _score(v) is not None or v is None
-                               else _esc(text))
+                    row.append(_Cell(num=text) if _score(v) is not None or v is None else _Cell(text=text))
                 rows.append(row)
-            parts.append('<h3>Against path tracing</h3><p class="hint">Equal-error speedup: how much faster the model '
-                         "is than path tracing that reaches the model's error. Equal-time error: the error path "
-                         "tracing reaches in the model's run time.</p>")
-            parts.append(_simple_table(header, rows, "tradeoff-summary"))
+            view["models"] = {"header": ["Model"] + [labels.get(k, k) for k in keys], "rows": rows}
         elif models is not None:
-            parts.append(f'<p class="note">tradeoff.json "models" has an unexpected shape; shown as is.</p>'
-                         f"<pre>{_esc(json.dumps(models, indent=1)[:4000])}</pre>")
-        extra = {k: v for k, v in summary.items() if k not in ("models",)}
-        if extra:
-            parts.append('<dl class="facts">' + "".join(
-                f"<dt>{_esc(k)}</dt><dd><code>{_esc(fmt_value(v))}</code></dd>" for k, v in extra.items()) + "</dl>")
-    parts.append(_csv_details(info, "tradeoff.csv"))
-    parts.append("</section>")
-    return "".join(parts)
+            view["unexpected"] = json.dumps(models, indent=1)[:4000]
+        view["extra"] = [(k, fmt_value(v)) for k, v in summary.items() if k != "models"]
+    return view
 
 
-def _scaling_html(info: dict | None) -> str:
+def _scaling_view(info: dict | None) -> dict | None:
     if info is None:
-        return ""
-    parts = ['<section id="scaling"><h2>Memory scaling</h2>']
-    if info["plot"]:
-        parts.append(
-            f'<figure class="plot"><img id="scaling-plot" src="{_esc(info["plot"])}" alt="Peak memory and time '
-            'against the number of primitives"><figcaption><b>Memory scaling.</b> Peak memory and time of one '
-            "forward pass (or training step) against the number of scene primitives, each point measured in a fresh "
-            "process, log axes, one line per model and attention kernel; out-of-memory points are marked."
-            "</figcaption></figure>")
-    parts.append(_notes_html(info["notes"]))
-    parts.append(_csv_details(info, "scaling.csv"))
-    parts.append("</section>")
-    return "".join(parts)
+        return None
+    return {"plot": info["plot"], "notes": info["notes"], "csv": _csv_view(info, "scaling.csv")}
 
 
-def _scene_html(sid: str, rows: list[dict], metric_columns: list[dict], images: dict) -> str:
-    parts = [f'<section class="scene" id="scene-{_esc(sid)}"><h3>Scene <code>{_esc(sid)}</code></h3>']
+def _stress_view(info: dict | None) -> dict | None:
+    if info is None:
+        return None
+    axes: dict[str, list[dict]] = {}
+    for c in info["checks"]:
+        axes.setdefault(str(c.get("axis")), []).append(c)
+    rows = []
+    for axis, checks in axes.items():
+        failed = [c for c in checks if not c.get("passed") and not c.get("known")]
+        known = [c for c in checks if not c.get("passed") and c.get("known")]
+        first = f'{failed[0].get("case")}: {failed[0].get("quantity")} = {failed[0].get("value")}' if failed else "–"
+        rows.append({"axis": axis, "checks": len(checks), "passed": len(checks) - len(failed) - len(known),
+                     "failed": len(failed), "known": len(known), "first": first})
+    meta = {k: str(info["meta"].get(k)) for k in ("profile", "created_utc", "machine", "passed", "total")}
+    return {"axes": rows, "meta": meta, "html": info["html"], "notes": info["notes"]}
+
+
+_CAPTIONS = {"reference": "Reference (tone-mapped)", "prediction": "Prediction (tone-mapped)", "error": "Error"}
+
+
+def _scene_view(sid: str, rows: list[dict], metric_columns: list[dict], images: dict) -> dict:
     arrows = {True: " ↑", False: " ↓", None: ""}
-    header = ["Method"] + [f'{_esc(c["label"])}{arrows[c["higher_is_better"]]}' for c in metric_columns]
+    header = ["Method"] + [f'{c["label"]}{arrows[c["higher_is_better"]]}' for c in metric_columns]
     header += ["Time (s)", "Peak memory"]
     body = []
     for row in rows:
         per_scene = row["per_scene"].get(sid)
         if per_scene is None:
-            body.append([_esc(row["label"])] + ['<span class="missing-text">not scored</span>']
-                        + [""] * (len(header) - 2))
+            body.append([_Cell(text=row["label"]), _Cell(missing="not scored")]
+                        + [_Cell(text="") for _ in range(len(header) - 2)])
             continue
         floors = row["floors_per_scene"].get(sid, {})
-        line = [_esc(row["label"])]
+        line = [_Cell(text=row["label"])]
         for col in metric_columns:
             value, floor = per_scene.get(col["metric"]), floors.get(col["metric"])
-            floor_html = f'<span class="floor">(floor {_esc(fmt_value(floor))})</span>' if floor is not None else ""
-            line.append(f'<span class="num">{_esc(fmt_value(value))}</span>{floor_html}')
+            line.append(_Cell(num=fmt_value(value), floor=fmt_value(floor) if floor is not None else None))
         timing = row["scene_timings"].get(sid) or {}
         enc, dec = timing.get("encoder_s"), timing.get("decoder_s")
         total = (enc or 0) + (dec or 0) if _is_number(enc) or _is_number(dec) else None
-        line.append(f'<span class="num">{_esc(fmt_value(total))}</span>')
-        line.append(f'<span class="num">{_esc(fmt_bytes(timing.get("peak_memory_bytes")))}</span>')
+        line.append(_Cell(num=fmt_value(total)))
+        line.append(_Cell(num=fmt_bytes(timing.get("peak_memory_bytes"))))
         body.append(line)
-    parts.append(_simple_table(header, body, "scene-metrics"))
+    views = []
     for row in rows:
-        views = images.get(row["slug"], {}).get(sid)
-        if not views:
-            continue
-        for view, roles in views.items():
-            parts.append(f'<div class="method-views"><h4>{_esc(row["label"])} · {_esc(view)}</h4><div class="images">')
-            for role in _IMAGE_ROLES:
-                item = roles[role]
-                caption = {"reference": "Reference (tone-mapped)", "prediction": "Prediction (tone-mapped)",
-                           "error": "Error"}[role]
-                if item["src"]:
-                    parts.append(f'<figure><img class="drill" data-role="{role}" src="{_esc(item["src"])}" '
-                                 f'alt="{_esc(caption)}, {_esc(row["label"])}, {_esc(sid)} {_esc(view)}">'
-                                 f"<figcaption>{caption}</figcaption></figure>")
-                else:
-                    parts.append(f'<figure><div class="missing-image" data-role="{role}">{_esc(role)} image '
-                                 f'{_esc(item["problem"])}: <code>{_esc(item["file"])}</code></div>'
-                                 f"<figcaption>{caption}</figcaption></figure>")
-            parts.append("</div></div>")
-    parts.append("</section>")
-    return "".join(parts)
+        for view, roles in (images.get(row["slug"], {}).get(sid) or {}).items():
+            views.append({"label": row["label"], "view": view, "images": [
+                {"role": role, "caption": _CAPTIONS[role], **roles[role]} for role in _IMAGE_ROLES]})
+    return {"id": sid, "header": header, "rows": body, "views": views}
 
 
-def _method_card(row: dict) -> str:
+def _method_view(row: dict) -> dict:
     model = row["model"]
     facts = [("Name", model.get("name")), ("Version", model.get("version")),
              ("Parameters", fmt_count(model.get("parameters"))), ("Results file", row["source"]),
              ("Scored", row.get("created_utc")), ("gi-bench", row.get("gi_bench_version")),
              ("Submission sha256", row.get("submission_sha256")), ("Hardware", row["cells"].get("hardware")),
              ("Device", row.get("device")), ("Device memory", fmt_bytes(row.get("device_memory")))]
-    dl = "".join(f"<dt>{_esc(k)}</dt><dd>{_esc(fmt_value(v))}</dd>" for k, v in facts if v not in (None, "—"))
-    desc = model.get("description")
-    desc_html = f"<p>{_esc(desc)}</p>" if isinstance(desc, str) and desc else ""
-    url = model.get("url")
-    url_html = (f'<p><a href="{_esc(url)}" rel="noopener">{_esc(url)}</a></p>'
-                if isinstance(url, str) and re.match(r"^https?://", url) else "")
-    absent = "".join(f"<li><code>{_esc(k)}</code>: {_esc(v)}</li>" for k, v in row["absent"].items())
-    absent_html = f'<p class="hint">Not computed:</p><ul class="hint">{absent}</ul>' if absent else ""
-    return (f'<article class="method" id="method-{_esc(row["slug"])}"><h3>{_esc(row["label"])}</h3>{desc_html}'
-            f'{url_html}<dl class="facts">{dl}</dl>{absent_html}</article>')
+    desc, url = model.get("description"), model.get("url")
+    return {
+        "slug": row["slug"], "label": row["label"],
+        "facts": [(k, fmt_value(v)) for k, v in facts if v not in (None, "—")],
+        "description": desc if isinstance(desc, str) and desc else None,
+        "url": url if isinstance(url, str) and re.match(r"^https?://", url) else None,
+        "absent": [(k, str(v)) for k, v in row["absent"].items()],
+    }
 
 
-_PAGE = """<!DOCTYPE html>
-<html lang="en">
-<head>
-<meta charset="utf-8">
-<meta name="viewport" content="width=device-width, initial-scale=1">
-<meta name="generator" content="gi-bench {version}">
-<title>gi-bench leaderboard · {title}</title>
-<style>
-{css}
-dl.facts {{ display: grid; grid-template-columns: max-content 1fr; gap: 2px 16px; font-size: 13px; }}
-dl.facts dt {{ color: var(--muted); }}
-dl.facts dd {{ margin: 0; font-family: var(--mono); word-break: break-all; }}
-article.method {{ border-top: 1px solid var(--line); padding-top: 4px; }}
-details {{ margin: 10px 0; font-size: 14px; }}
-details table.data td, details table.data th {{ font-size: 12px; padding: 4px 8px; }}
-pre {{ font-family: var(--mono); font-size: 12px; overflow-x: auto; }}
-</style>
-</head>
-<body>
-<header class="page"><div class="inner">
-<h1>gi-bench leaderboard</h1>
-<p class="sub">Neural global illumination: irradiance at query points and shaded views, scored against Mitsuba \
-references.</p>
-<dl>{facts}</dl>
-<nav class="toc">{nav}</nav>
-</div></header>
-<main>
-<section id="ranking">
-<h2>Results</h2>
-<p class="lead">Mean over the {scenes} scenes of the <b>{split}</b> split. Beside each score, in grey: the noise \
-floor, what the reference's own standard error implies for that metric; differences below it are noise. Click a column \
-header to sort; click again to reverse.</p>
-{table}
-<p class="legend"><span class="swatch"></span>best in its column · ↓ lower is better · ↑ higher is better · \
-∞ a perfect score (e.g. PSNR of an exact prediction) · — not available</p>
-{absent}
-</section>
-{tradeoff}
-{scaling}
-<section id="scenes">
-<h2>Per-scene drill-down</h2>
-<p class="lead">Every method's scores on each scene, with the tone-mapped reference, the prediction and the error \
-image of each view where the results provide them.</p>
-{scene_sections}
-</section>
-<section id="methods">
-<h2>Methods</h2>
-{method_cards}
-</section>
-<footer>Built by gi-bench {version} on {created}. The data behind this page is embedded in it as JSON \
-(<code>&lt;script id="{data_id}"&gt;</code>). Opens from disk; no server or network needed.</footer>
-</main>
-<script type="application/json" id="{data_id}">{data}</script>
-<script>
-{js}
-</script>
-</body>
-</html>
-"""
+@functools.cache
+def _environment() -> Environment:
+    """The Jinja2 environment of the page: templates from the package, autoescaping on, undefined names an error."""
+    return Environment(loader=PackageLoader("gi_bench.benchmark", "site/templates"), autoescape=True,
+                       undefined=StrictUndefined, trim_blocks=True, lstrip_blocks=True, keep_trailing_newline=True)
+
+
+def render_page(context: dict) -> str:
+    """The page (templates/page.html.j2) for `context`; see `_write_site` for its keys."""
+    return _environment().get_template(PAGE_TEMPLATE).render(context)
 
 
 # --- the build -----------------------------------------------------------------------------------
@@ -874,41 +936,6 @@ def _collect_stress(folder: Path | None, assets: _Assets) -> dict | None:
     return {"checks": checks, "notes": [], "html": html_name, "meta": meta}
 
 
-def _stress_html(info: dict | None) -> str:
-    if info is None:
-        return ""
-    parts = ['<section id="stress"><h2>Numerical stability</h2>']
-    meta = info["meta"]
-    if info["checks"]:
-        parts.append(f'<p class="lead">The stress suite ({_esc(meta.get("profile"))} profile, run '
-                     f'{_esc(meta.get("created_utc"))} on {_esc(meta.get("machine"))}): references, models and '
-                     'metrics at the edges — light over 10 decades, far-away and rescaled scenes, degenerate '
-                     'geometry, extreme materials and lights, model numerics, metric edge cases. '
-                     f'{_esc(meta.get("passed"))} of {_esc(meta.get("total"))} checks passed.</p>')
-        axes: dict[str, list[dict]] = {}
-        for c in info["checks"]:
-            axes.setdefault(str(c.get("axis")), []).append(c)
-        rows = []
-        for axis, checks in axes.items():
-            failed = [c for c in checks if not c.get("passed") and not c.get("known")]
-            known = [c for c in checks if not c.get("passed") and c.get("known")]
-            first = (f'{_esc(failed[0].get("case"))}: {_esc(failed[0].get("quantity"))} = '
-                     f'{_esc(failed[0].get("value"))}') if failed else "–"
-            rows.append(f"<tr><td><code>{_esc(axis)}</code></td><td class=\"num\">{len(checks)}</td>"
-                        f"<td class=\"num\">{len(checks) - len(failed) - len(known)}</td>"
-                        f"<td class=\"num\">{len(failed)}</td><td class=\"num\">{len(known)}</td>"
-                        f"<td>{first}</td></tr>")
-        parts.append('<table class="data"><thead><tr><th>Axis</th><th>Checks</th><th>Passed</th><th>Failed</th>'
-                     '<th>Known limitations</th><th>First failure</th></tr></thead><tbody>' + "".join(rows)
-                     + "</tbody></table>")
-    if info["html"]:
-        parts.append(f'<p><a id="stress-report" href="{_esc(info["html"])}">Every check, with its measured value '
-                     "and tolerance</a></p>")
-    parts.append(_notes_html(info["notes"]))
-    parts.append("</section>")
-    return "".join(parts)
-
-
 def _swap_in(tmp: Path, out: Path) -> bool:
     for p in sorted(tmp.rglob("*")):
         if p.is_file():
@@ -941,6 +968,9 @@ def _write_site(site: Path, out: Path, entries: list[_Entry], tradeoff: Path | N
             "device_memory": nested_get(sub, "hardware", "memory_bytes"),
             "absent": doc.get("absent") or {}, "created_utc": doc.get("created_utc"),
             "gi_bench_version": doc.get("gi_bench_version"), "submission_sha256": doc.get("submission_sha256"),
+            "is_constant": is_constant_baseline(doc["model"]),
+            "ci95": {c["metric"]: _ci(doc["metrics"], c["metric"]) for c in metric_columns},
+            "floor_ci95": {c["metric"]: _ci(doc["noise_floors"], c["metric"]) for c in metric_columns},
         })
         images[entry.slug] = _collect_images(entry, assets)
 
@@ -952,6 +982,8 @@ def _write_site(site: Path, out: Path, entries: list[_Entry], tradeoff: Path | N
         col = columns[sort_col]
         rows = [r for _, r in sorted(enumerate(rows), key=lambda ir: _rank_key(ir[1]["cells"], col, ir[0]))]
         sort_dir = "descending" if col["higher_is_better"] else "ascending"
+    ranked_by = columns[sort_col]["label"] if sort_col is not None else None
+    _comparisons(rows, metric_columns, ranked=sort_col is not None)
 
     tradeoff_info = _collect_tradeoff(tradeoff, assets)
     scaling_info = _collect_plot_folder(scaling, SCALING_FILES, "--scaling", "gi-bench scaling", assets)
@@ -972,8 +1004,13 @@ def _write_site(site: Path, out: Path, entries: list[_Entry], tradeoff: Path | N
             "slug": r["slug"], "label": r["label"], "model": r["model"], "source": r["source"],
             "mean": {c["metric"]: r["cells"][c["key"]] for c in metric_columns}, "noise_floor": r["floors"],
             "per_scene": r["per_scene"], "noise_floor_per_scene": r["floors_per_scene"], "absent": r["absent"],
-            "images": images[r["slug"]],
+            "images": images[r["slug"]], "is_constant": r["is_constant"],
+            "ci95": {m: list(v) for m, v in r["ci95"].items() if v is not None},
+            "noise_floor_ci95": {m: list(v) for m, v in r["floor_ci95"].items() if v is not None},
+            "vs_best_constant": r["vs_constant"], "vs_above": r["vs_above"],
         } for r in rows],
+        "ranking": None if sort_col is None else {"key": columns[sort_col]["key"], "direction": sort_dir},
+        "bootstrap": next((e.doc["bootstrap"] for e in entries if isinstance(e.doc.get("bootstrap"), dict)), None),
         "tradeoff": None if tradeoff_info is None else {
             "plot": tradeoff_info["plot"], "csv": tradeoff_info["csv"], "summary": tradeoff_info["summary"],
             "notes": tradeoff_info["notes"]},
@@ -983,12 +1020,14 @@ def _write_site(site: Path, out: Path, entries: list[_Entry], tradeoff: Path | N
 
     sha = str(dataset.get("manifest_sha256", ""))
     facts = [("Dataset", f"{dataset.get('preset', '?')} · seed {dataset.get('seed', '?')} · format "
-                         f"{dataset.get('format_version')}"),
-             ("Manifest", sha[:16] + "…"), ("Split", dataset["split"]), ("Scenes", str(len(scenes))),
-             ("Methods", str(len(rows))), ("Built", created)]
-    facts_html = "".join(
-        f'<div class="field"><dt>{_esc(k)}</dt><dd title="{_esc(sha if k == "Manifest" else v)}">{_esc(v)}</dd></div>'
-        for k, v in facts)
+                         f"{dataset.get('format_version')}", None),
+             ("Manifest", sha[:16] + "…", sha)]
+    inputs = dataset.get("inputs_sha256")
+    if isinstance(inputs, str):
+        facts.append(("Inputs", inputs[:16] + "…", inputs))
+    facts += [("Split", dataset["split"], None), ("Scenes", str(len(scenes)), None),
+("Methods", str(len(rows)), None),
+              ("Built", created, None)]
     nav = [("#ranking", "Results")]
     if tradeoff_info is not None:
         nav.append(("#tradeoff", "Run time against error"))
@@ -997,23 +1036,21 @@ def _write_site(site: Path, out: Path, entries: list[_Entry], tradeoff: Path | N
     if stress_info is not None:
         nav.append(("#stress", "Numerical stability"))
     nav += [("#scenes", "Per-scene"), ("#methods", "Methods")]
-    absent_html = ""
-    if absent_all:
-        absent_html = '<p class="hint">Not computed: ' + "; ".join(
-            f"<code>{_esc(k)}</code> ({_esc(v)})" for k, v in absent_all.items()) + "</p>"
-    scene_links = " · ".join(f'<a href="#scene-{_esc(s)}"><code>{_esc(s)}</code></a>' for s in scenes)
 
-    page = _PAGE.format(
-        version=_esc(version), title=_esc(f"{dataset.get('preset', 'dataset')} {dataset['split']}"),
-        css=_site_asset("leaderboard.css"), js=_site_asset("leaderboard.js"), facts=facts_html,
-        nav="".join(f'<a href="{h}">{_esc(t)}</a>' for h, t in nav), scenes=len(scenes), split=_esc(dataset["split"]),
-        table=_main_table(rows, columns, sort_col, sort_dir), absent=absent_html,
-        tradeoff=_tradeoff_html(tradeoff_info), scaling=_scaling_html(scaling_info) + _stress_html(stress_info),
-        scene_sections=(f'<p class="hint">{scene_links}</p>' if scenes else "")
-        + "".join(_scene_html(s, rows, metric_columns, images) for s in scenes),
-        method_cards="".join(_method_card(r) for r in rows), created=_esc(created), data_id=DATA_ELEMENT_ID,
-        data=embed_json(data),
-    )
+    page = render_page({
+        "version": version, "title": f"{dataset.get('preset', 'dataset')} {dataset['split']}",
+        "css": Markup(_site_asset("leaderboard.css")), "js": Markup(_site_asset("leaderboard.js")),
+        "facts": [{"name": k, "value": str(v), "title": str(t if t is not None else v)} for k, v, t in facts],
+        "nav": nav, "scenes": scenes, "split": str(dataset["split"]),
+        "table": _table_view(rows, columns, sort_col, sort_dir), "absent": list(absent_all.items()),
+        "intervals": _bootstrap_text(entries) if any(v for r in rows for v in r["ci95"].values()) else None,
+        "ranked_by": ranked_by if len(rows) > 1 else None,
+        "tradeoff": _tradeoff_view(tradeoff_info), "scaling": _scaling_view(scaling_info),
+        "stress": _stress_view(stress_info),
+        "scene_views": [_scene_view(s, rows, metric_columns, images) for s in scenes],
+        "method_cards": [_method_view(r) for r in rows], "created": created, "data_id": DATA_ELEMENT_ID,
+        "data_json": Markup(embed_json(data)),  # safe: embed_json leaves no "<", ">" or "&"
+    })
     (site / INDEX_NAME).write_text(page, encoding="utf-8")
     marker = {"kind": MARKER_KIND, "version": MARKER_VERSION, "gi_bench_version": version, "created_utc": created,
               "index": INDEX_NAME, "methods": [r["label"] for r in rows], "dataset": dataset}

@@ -7,14 +7,17 @@ split:
 - Query metrics (`gi_bench.metrics.query`) on the sampled surface queries (``view_id == -1``) —
   linear HDR irradiance against ``ground_truth.parquet`` — with their noise floors from the
   references' own standard error (`gi_bench.metrics.noise`, Monte Carlo floors seeded by
-  ``NOISE_SEED`` and the scene id, so a re-score is bit-identical).
+  ``NOISE_SEED`` and the scene id, so a re-score is bit-identical), and ``relmse_corrected``, relMSE with
+  that floor taken out.
 - View metrics (`gi_bench.metrics.image`) on every view: the predicted shaded radiance is
   ``beauty + albedo · (E_pred − E_ref) / π`` at the view's query pixels — algebraically
   ``albedo · E_pred / π + emission``, written relative to the reference so that the oracle's image
   is the reference bit for bit — scored on the query pixels (``pixel_class == query``) only.
   Their floors: the same metrics of ``max(E_ref + σ·z, 0)`` shaded the same way (``VIEW_FLOOR_DRAWS``
   draws; HDR-FLIP and SSIM included, LPIPS not).
-- The split's value of every metric is the mean over scenes (`gi_bench.metrics.aggregate`).
+- The split's value of every metric is the mean over scenes (`gi_bench.metrics.aggregate`), with its 95 %
+  interval by bootstrap over scenes (`gi_bench.metrics.intervals`; ``ci95`` beside each ``mean``, and how it
+  was made in the ``bootstrap`` block).
 
 results.json follows ``leaderboard_schema/results.schema.json``; values are numbers, ``"inf"``/
 ``"-inf"`` for infinite ones and ``null`` where a scene cannot have the metric. With ``images``,
@@ -56,9 +59,15 @@ from gi_bench.files import (
     scratch_owner_alive,
     sha256_file,
 )
-from gi_bench.metrics.aggregate import aggregate_queries, aggregate_views, mean_over_scenes, scene_seed
+from gi_bench.metrics.aggregate import (
+    AGGREGATED_QUERY_METRICS,
+    aggregate_queries,
+    aggregate_views,
+    mean_over_scenes,
+    scene_seed,
+)
 from gi_bench.metrics.image import IMAGE_METRICS, score_view, tonemap, tonemap_exposure
-from gi_bench.metrics.query import QUERY_METRICS
+from gi_bench.metrics.intervals import bootstrap_settings, ci_over_scenes
 from gi_bench.render.views import PIXEL_QUERY
 from gi_bench.timestamps import utc_now
 
@@ -309,27 +318,35 @@ def _score_scenes(data: Path, scene_ids: list[str], preds: dict, img_tmp: Path |
     return scores
 
 
+def _ci_block(per_scene: dict) -> dict:
+    """``ci95`` of a block: {metric: [lo, hi]} of the bootstrap over scenes (null bounds below 2 scenes)."""
+    cis = ci_over_scenes(per_scene, {**AGGREGATED_QUERY_METRICS, **IMAGE_METRICS})
+    return {name: [json_value(lo), json_value(hi)] for name, (lo, hi) in cis.items()}
+
+
 def _metric_blocks(scores: _Scores, scene_ids: list[str]) -> tuple[dict, dict, dict]:
-    """results.json's ``metrics`` and ``noise_floors`` (per scene and the split's means: the query metrics
-    with their Monte Carlo floors, then the view metrics) and ``metric_info`` of every metric present."""
+    """results.json's ``metrics`` and ``noise_floors`` (per scene, the split's means and their bootstrap
+    intervals: the query metrics with their Monte Carlo floors, then the view metrics) and ``metric_info``
+    of every metric present."""
     q = aggregate_queries(scores.query_inputs, seed=NOISE_SEED) if scores.query_inputs else None
-    per_scene, floors = {}, {}
+    raw, raw_floors = {}, {}  # per scene, as floats
     for sid in scene_ids:
-        per_scene[sid] = _values({**(q["per_scene"].get(sid, {}) if q else {}), **scores.view_scores.get(sid, {})})
-        floors[sid] = _values({**(q["per_scene_noise_floor"].get(sid, {}) if q else {}),
-                               **scores.view_floors.get(sid, {})})
+        raw[sid] = {**(q["per_scene"].get(sid, {}) if q else {}), **scores.view_scores.get(sid, {})}
+        raw_floors[sid] = {**(q["per_scene_noise_floor"].get(sid, {}) if q else {}), **scores.view_floors.get(sid, {})}
+    per_scene = {sid: _values(v) for sid, v in raw.items()}
+    floors = {sid: _values(v) for sid, v in raw_floors.items()}
     means = {**(q["mean"] if q else {}),
              **(mean_over_scenes(scores.view_scores, IMAGE_METRICS)[0] if scores.view_scores else {})}
     floor_means = {**(q["noise_floor"] if q else {}),
                    **(mean_over_scenes(scores.view_floors, IMAGE_METRICS)[0] if scores.view_floors else {})}
     info_block = {}
-    for kind, registry in (("query", QUERY_METRICS), ("view", IMAGE_METRICS)):
+    for kind, registry in (("query", AGGREGATED_QUERY_METRICS), ("view", IMAGE_METRICS)):
         for name, spec in registry.items():
             if name in means:
                 info_block[name] = {"higher_is_better": bool(spec.higher_is_better),
                                     "description": spec.description, "unit": spec.unit, "kind": kind}
-    return ({"per_scene": per_scene, "mean": _values(means)}, {"per_scene": floors, "mean": _values(floor_means)},
-            info_block)
+    return ({"per_scene": per_scene, "mean": _values(means), "ci95": _ci_block(raw)},
+            {"per_scene": floors, "mean": _values(floor_means), "ci95": _ci_block(raw_floors)}, info_block)
 
 
 def _submission_block(sub: dict, scenes: int) -> dict:
@@ -357,12 +374,13 @@ def _results_document(sub_dir: Path, sub: dict, info, scores: _Scores, images_di
         "schema_version": "1.0", "kind": "gi-bench-results", "gi_bench_version": __version__,
         "created_utc": utc_now(precise=False),
         "submission_sha256": sha256_file(sub_dir / SUBMISSION_NAME),
-        "dataset": {"format_version": info.manifest.format_version, "manifest_sha256": info.manifest_sha256,
+        "dataset": {"format_version": info.manifest.format_version, **info.hashes(),
                     "preset": info.manifest.preset, "seed": int(info.manifest.seed), "split": sub["dataset"]["split"],
                     "scenes": len(info.scene_ids)},
         "model": dict(sub["model"]),
         "metrics": metrics,
         "noise_floors": noise_floors,
+        "bootstrap": bootstrap_settings(),
         "metric_info": metric_info,
         "absent": scores.absent,
         "submission": _submission_block(sub, len(info.scene_ids)),
@@ -387,7 +405,8 @@ def _write_results(out: Path, doc: dict, images_dir: Path) -> None:
 
 # --- printing ------------------------------------------------------------------------------------
 
-TABLE_METRICS = ("relmse", "smape", "log_l1", "psnr_log1p", "psnr_tonemapped", "ssim_tonemapped", "hdr_flip")
+TABLE_METRICS = ("relmse", "relmse_corrected", "smape", "log_l1", "psnr_log1p", "psnr_tonemapped", "ssim_tonemapped",
+                 "hdr_flip")
 
 
 def _fmt(v) -> str:
@@ -399,16 +418,28 @@ def _fmt(v) -> str:
     return f"{x:.4g}"
 
 
+def _fmt_ci(ci) -> str:
+    """`` [lo, hi]`` of a ``ci95`` entry, or "" when there is none (older results files, fewer than 2 scenes)."""
+    if not isinstance(ci, list) or len(ci) != 2:
+        return ""
+    lo, hi = value_of(ci[0]), value_of(ci[1])
+    if math.isnan(lo) or math.isnan(hi):
+        return ""
+    return f" [{lo:.3g}, {hi:.3g}]"
+
+
 def results_table(results: list[dict]) -> str:
-    """A plain-text table: one row per results document, metric means with noise floors in brackets."""
+    """A plain-text table: one row per results document, metric means with their 95 % interval over scenes in
+    square brackets and the noise floor in round ones: ``0.0437 [0.031, 0.058] (0.00126)``."""
     cols = [m for m in TABLE_METRICS if any(m in r["metrics"]["mean"] for r in results)]
     head = ["method", *[f"{m}{'↑' if r_info(results, m) else '↓'}" for m in cols], "s/scene", "peak MiB"]
     rows = []
     for r in results:
         mean, floor = r["metrics"]["mean"], r["noise_floors"]["mean"]
+        ci = r["metrics"].get("ci95", {})
         cells = [f"{r['model']['name']} {r['model'].get('version', '')}".strip()]
         for m in cols:
-            cell = _fmt(mean.get(m))
+            cell = _fmt(mean.get(m)) + (_fmt_ci(ci.get(m)) if m in mean else "")
             if m in floor:
                 cell += f" ({_fmt(floor[m])})"
             cells.append(cell)
@@ -420,7 +451,8 @@ def results_table(results: list[dict]) -> str:
     widths = [max(len(str(x)) for x in col) for col in zip(head, *rows, strict=True)]
     lines = ["  ".join(str(c).ljust(w) for c, w in zip(line, widths, strict=True)).rstrip() for line in [head, *rows]]
     lines.insert(1, "  ".join("-" * w for w in widths))
-    lines.append("(noise floor of the references in brackets: no model can be told apart from exact below it)")
+    lines.append("[95 % interval of the mean, bootstrap over scenes; none below 2 scenes] (noise floor of the "
+                 "references: no model can be told apart from exact below it)")
     return "\n".join(lines)
 
 
@@ -430,5 +462,5 @@ def r_info(results: list[dict], metric: str) -> bool:
         if mi:
             return bool(mi["higher_is_better"])
 
-    spec = QUERY_METRICS.get(metric) or IMAGE_METRICS.get(metric)
+    spec = AGGREGATED_QUERY_METRICS.get(metric) or IMAGE_METRICS.get(metric)
     return bool(spec and spec.higher_is_better)

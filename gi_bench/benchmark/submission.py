@@ -58,7 +58,8 @@ PROBLEM_CODES: dict[str, str] = {
     "unreadable": "a file is missing, not UTF-8 JSON, or not a readable Parquet file",
     "schema": "submission.json breaks the JSON Schema (one problem per violation, with its JSON path)",
     "dataset_version": "dataset.format_version differs from the dataset's manifest.json",
-    "dataset_identity": "dataset.manifest_sha256 / preset / seed / num_scenes differ from the dataset's",
+    "dataset_identity": "dataset.inputs_sha256 (else manifest_sha256) / preset / seed / num_scenes differ from the "
+                        "dataset's",
     "split": "the split is not in the dataset, or rows name scenes of another split",
     "missing_column": "a required predictions column is absent",
     "dtype": "a predictions column has the wrong type",
@@ -169,6 +170,37 @@ def _plural(n: int, word: str) -> str:
 # --- the dataset side ----------------------------------------------------------------------------
 
 
+def identity_problem(ds: Any, manifest_sha256: str, inputs_sha256: str | None, where: str) -> str | None:
+    """Why a submission's ``dataset`` block `ds` names another dataset than the one at `where` (whose
+    manifest.json bytes hash to `manifest_sha256` and whose manifest gives `inputs_sha256` for the
+    submission's split: `Manifest.split_inputs_sha256`), or None.
+
+    ``dataset.inputs_sha256`` (what a model sees: scenes, scene points, every query row) decides when
+    both sides have it: a copy regenerated on another machine has the same inputs but references that
+    differ within their error bars, so another manifest.json; it is accepted. Otherwise (submissions
+    written before inputs_sha256 existed, or a dataset whose manifest lacks an input's hash)
+    ``dataset.manifest_sha256`` must match the manifest's bytes.
+    """
+    ds = ds if isinstance(ds, dict) else {}
+    inputs, digest = ds.get("inputs_sha256"), ds.get("manifest_sha256")
+    if isinstance(inputs, str) and inputs_sha256 is not None:
+        if inputs == inputs_sha256:
+            return None
+        return (f"dataset.inputs_sha256 is {inputs[:12]}... but the inputs (scenes, scene points, queries) of "
+                f"{where} hash to {inputs_sha256[:12]}...; predict on this dataset (or fix the hash: the "
+                "manifest's inputs_sha256)")
+    if isinstance(digest, str):
+        if digest == manifest_sha256:
+            return None
+        return (f"dataset.manifest_sha256 is {digest[:12]}... but the manifest.json of {where} has sha256 "
+                f"{manifest_sha256[:12]}...; the predictions are for another dataset (or fix the hash, or name "
+                "dataset.inputs_sha256 to accept a regenerated copy)")
+    if isinstance(inputs, str):
+        return (f"dataset.inputs_sha256 cannot be checked: the manifest of {where} lacks hashes of its inputs; "
+                "regenerate the dataset, or name dataset.manifest_sha256")
+    return None
+
+
 @dataclass
 class _DatasetView:
     """What the validator needs of a dataset folder: its scenes of the split and their query ids."""
@@ -200,15 +232,16 @@ def _dataset_checks(sub: Any, data_dir: Path, problems: list[Problem]) -> _Datas
         problems.append(Problem("dataset_version", f"the submission is for dataset format {version!r} but "
                                                    f"{str(data_dir)!r} is format {manifest.format_version!r}; "
                                                    "predict on the dataset version you submit for"))
-    digest = ds.get("manifest_sha256")
-    if isinstance(digest, str):
-        actual = sha256_file(layout.manifest_path)
-        if digest != actual:
-            problems.append(Problem("dataset_identity", f"dataset.manifest_sha256 is {digest[:12]}... but "
-                                                        f"{str(layout.manifest_path)!r} has sha256 {actual[:12]}...; "
-                                                        "the predictions are for another dataset (or fix the hash: "
-                                                        "sha256 of the manifest.json bytes)"))
+    split_inputs = manifest.split_inputs_sha256.get(ds["split"]) if isinstance(ds.get("split"), str) else None
+    if isinstance(ds.get("manifest_sha256"), str) or isinstance(ds.get("inputs_sha256"), str):
+        why = identity_problem(ds, sha256_file(layout.manifest_path), split_inputs, repr(str(data_dir)))
+        if why is not None:
+            problems.append(Problem("dataset_identity", _short(why)))
+    # the split's inputs decide: a dataset of that split alone (generate --split) has fewer scenes in all
+    same_inputs = split_inputs is not None and ds.get("inputs_sha256") == split_inputs
     for key, have in (("preset", manifest.preset), ("seed", manifest.seed), ("num_scenes", manifest.num_scenes)):
+        if key == "num_scenes" and same_inputs:
+            continue
         want = ds.get(key)
         if want is not None and want != have:
             problems.append(Problem("dataset_identity", f"dataset.{key} is {want!r} but the dataset in "
@@ -456,7 +489,7 @@ def _timing_checks(sub: Any, scenes: list[str] | None, problems: list[Problem]) 
 
 # --- the whole submission ------------------------------------------------------------------------
 
-SKIPPED_WITHOUT_DATA = ("dataset checks skipped (no dataset given): dataset version, manifest hash, split, "
+SKIPPED_WITHOUT_DATA = ("dataset checks skipped (no dataset given): dataset version, dataset hashes, split, "
                         "missing and extra rows; pass --data DIR to run them")
 
 
@@ -464,8 +497,8 @@ def validate_submission(sub_dir: str | os.PathLike, data_dir: str | os.PathLike 
                         notes: list[str] | None = None) -> list[Problem]:
     """Every problem of the submission folder `sub_dir`; an empty list when it is valid.
 
-    Without `data_dir` the checks that need the dataset (its format version, manifest hash,
-    split, missing and extra rows) are skipped and `SKIPPED_WITHOUT_DATA` is appended to
+    Without `data_dir` the checks that need the dataset (its format version, dataset hashes
+    (`identity_problem`), split, missing and extra rows) are skipped and `SKIPPED_WITHOUT_DATA` is appended to
     `notes` (when given). Never raises for bad files: each is a Problem with a code of `PROBLEM_CODES`.
     """
     problems: list[Problem] = []

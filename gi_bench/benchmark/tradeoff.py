@@ -10,7 +10,7 @@ What it produces (``gi-bench tradeoff --data DIR --split val --out OUT [SUBMISSI
     The same aggregated over the split: time_s (and encoder_s, decoder_s) = sum over views, errors =
     mean over views (PSNR capped at `PSNR_CAP_DB` before the mean, as in the leaderboard).
 ``tradeoff.json``
-    ``{"metric": "relmse", "split", "dataset": {manifest_sha256, preset, seed}, "machine", "settings",
+    ``{"metric": "relmse", "split", "dataset": {manifest_sha256, inputs_sha256, preset, seed}, "machine", "settings",
     "path_tracing": [{spp, time_s, relmse, psnr_tonemapped}], "noise_floor_relmse", "models": {name:
     {time_s, encoder_s, decoder_s, relmse, psnr_tonemapped, time_source, equal_error_speedup,
     equal_error_bound, equal_time_pt_error, equal_time_bound}}, "notes"}``. Infinities are the strings
@@ -294,7 +294,7 @@ def _open_dataset(root: Path, split: str) -> tuple[dict, str, list[str]]:
     from gi_bench.dataset.torch_data import open_split
 
     info = open_split(root, split, require_ground_truth=True, purpose="compare path tracing against models on")
-    identity = {"manifest_sha256": info.manifest_sha256, "preset": info.manifest.preset,
+    identity = {**info.hashes(), "preset": info.manifest.preset,
                 "seed": info.manifest.seed, "format_version": info.manifest.format_version}
     return identity, identity["manifest_sha256"], [str(s) for s in info.scene_ids]
 
@@ -399,7 +399,12 @@ def _load_submission(folder: Path, data: Path, split: str, identity: dict, scene
     import pyarrow.compute as pc
     import pyarrow.parquet as pq
 
-    from gi_bench.benchmark.submission import IRRADIANCE_COLUMNS, SUBMISSION_NAME, validate_submission
+    from gi_bench.benchmark.submission import (
+        IRRADIANCE_COLUMNS,
+        SUBMISSION_NAME,
+        identity_problem,
+        validate_submission,
+    )
 
     if not folder.is_dir():
         raise UsageError(f"submission folder {str(folder)!r} does not exist; make one with gi-bench evaluate")
@@ -407,10 +412,11 @@ def _load_submission(folder: Path, data: Path, split: str, identity: dict, scene
     ds = sub.get("dataset") if isinstance(sub, dict) else None
     ds = ds if isinstance(ds, dict) else {}
     digest = ds.get("manifest_sha256")
-    if digest is not None and digest != identity["manifest_sha256"]:
-        raise UsageError(f"submission {str(folder)!r} is for another dataset (manifest_sha256 {str(digest)[:12]}... "
-                         f"!= {identity['manifest_sha256'][:12]}...); evaluate the model on {str(data)!r}")
-    if digest is None and (ds.get("preset"), ds.get("seed")) != (identity["preset"], identity["seed"]):
+    named = digest is not None or ds.get("inputs_sha256") is not None
+    why = identity_problem(ds, identity["manifest_sha256"], identity.get("inputs_sha256"), repr(str(data)))
+    if named and why is not None:  # the same rule as gi-bench validate: inputs_sha256 decides, else manifest_sha256
+        raise UsageError(f"submission {str(folder)!r} is for another dataset: {why}")
+    if not named and (ds.get("preset"), ds.get("seed")) != (identity["preset"], identity["seed"]):
         raise UsageError(f"submission {str(folder)!r} is for dataset preset/seed {ds.get('preset')!r}/"
                          f"{ds.get('seed')!r}, not {identity['preset']!r}/{identity['seed']!r}; evaluate the model "
                          f"on {str(data)!r}")
@@ -793,7 +799,7 @@ def run_tradeoff(config: TradeoffConfig) -> TradeoffReport:
                         "equal_error_bound": sbound, "equal_time_pt_error": pt_err, "equal_time_bound": tbound}
     summary = {
         "kind": "gi-bench-tradeoff", "metric": METRIC, "split": config.split,
-        "dataset": {k: identity[k] for k in ("manifest_sha256", "preset", "seed")},
+        "dataset": {k: identity[k] for k in ("manifest_sha256", "inputs_sha256", "preset", "seed") if k in identity},
         "machine": extra["machine"], "views": len(views), "scenes": [s.scene_id for s in scenes],
         "settings": {"max_spp": int(max_spp), "spp": spps, "repeats": int(config.repeats), "seed": int(config.seed),
                      "pixel_sampling": config.pixel_sampling, "relmse_eps": RELMSE_EPS},

@@ -17,7 +17,10 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--preset", default="tiny", metavar="P",
                    help="named preset, e.g. tiny or small (default: tiny)")
     p.add_argument("--num-scenes", type=count(1, "--num-scenes"), default=None, metavar="N",
-                   help="number of scenes (default: the preset's)")
+                   help="number of scenes (default: the preset's; with --split, the first N of that split)")
+    p.add_argument("--split", default=None, metavar="SPLIT",
+                   help="make only this split's scenes (train, val or test), byte-identical to the same "
+                        "scenes of a full run, e.g. --preset v1 --split test")
     p.add_argument("--seed", type=count(0, "--seed"), default=0, metavar="S",
                    help="dataset seed (default: 0)")
     p.add_argument("--workers", type=count(1, "--workers"), default=1, metavar="W",

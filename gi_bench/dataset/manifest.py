@@ -1,8 +1,11 @@
 """Typed, versioned JSON records of a dataset folder.
 
 - `Manifest` (``DIR/manifest.json``): what the dataset is (format and gi-bench versions,
-  preset name and full config, seed, splits) and the sha256 of every content file. It holds
-  nothing about how or when it was made, so two runs of the same (preset, seed, scenes)
+  preset name and full config, seed, splits), the sha256 of every content file, and
+  ``inputs_sha256``, one sha256 over the inputs a model sees (`inputs_sha256`): the identity
+  submissions name, the same on every machine that regenerates the dataset (references may
+  differ between machines within their error bars, so the manifest's own sha256 may not). It
+  holds nothing about how or when it was made, so two runs of the same (preset, seed, scenes)
   produce byte-identical manifests.
 - `SceneMeta` (``DIR/scenes/<scene_id>/meta.json``): content statistics of one scene and
   the sha256 and size of its other files (what lets a rerun recognise a complete scene
@@ -18,6 +21,7 @@ returns every problem found, not just the first.
 from __future__ import annotations
 
 import dataclasses
+import hashlib
 import json
 import re
 import statistics
@@ -28,7 +32,10 @@ from typing import Any
 from gi_bench.dataset.layout import (
     GROUND_TRUTH_NAME,
     META_NAME,
+    QUERIES_NAME,
     SCENE_FILES,
+    SCENE_POINTS_NAME,
+    SCENE_USD_NAME,
     SCENES_DIR_NAME,
     DatasetLayout,
     expected_view_files,
@@ -89,6 +96,30 @@ def _take(cls, data: dict, what: str, source: str, defaults: dict | None = None)
     return cls(**{n: data.get(n, defaults.get(n)) for n in names})
 
 
+# the files of a scene that a model sees (no references: ground truth and views are left out)
+INPUT_FILE_NAMES: tuple[str, ...] = (SCENE_USD_NAME, SCENE_POINTS_NAME, QUERIES_NAME)
+
+
+def inputs_sha256(files: Any, splits: Any) -> str | None:
+    """The dataset identity that holds across machines: sha256 of the UTF-8 text of one line
+    ``<sha256>  <path>\n`` (sha256sum's format) per input file ``scenes/<scene_id>/<name>``
+    (`INPUT_FILE_NAMES`) of every scene that `splits` lists, in byte order of the path, with the
+    sha256 that `files` (a manifest's ``files``) records. None when `files` or `splits` is
+    malformed or lacks an input's hash."""
+    if not isinstance(files, dict) or not isinstance(splits, dict):
+        return None
+    ids = [sid for v in splits.values() if isinstance(v, list) for sid in v]
+    if not all(isinstance(sid, str) for sid in ids) or any(not isinstance(v, list) for v in splits.values()):
+        return None
+    lines = []
+    for rel in sorted({DatasetLayout.relative_scene_file(sid, name) for sid in ids for name in INPUT_FILE_NAMES}):
+        digest = files.get(rel)
+        if not isinstance(digest, str) or not _HEX64.match(digest):
+            return None
+        lines.append(f"{digest}  {rel}\n")
+    return hashlib.sha256("".join(lines).encode("utf-8")).hexdigest()
+
+
 REFERENCE_SUMMARY_KEYS: tuple[str, ...] = ("settings", "scenes", "queries", "samples", "rel_error_median",
                                            "rel_error_p95", "rel_error_p95_max")
 
@@ -133,6 +164,29 @@ class Manifest:
     # {split: summary}: per split with references, the settings its scenes were rendered at and
     # the noise they reached (`references_summary`); empty without references
     references: dict[str, dict] = field(default_factory=dict)
+    # `inputs_sha256(files, splits)`: filled in when not given, so manifests written before it
+    # existed get it on read; None when `files` lacks an input's hash
+    inputs_sha256: str | None = None
+    # {split: inputs_sha256 of that split's scenes alone}: what a submission for the split names, so
+    # that a dataset of one split (`generate --split`) and a full one agree on it; filled in like
+    # inputs_sha256 (splits whose hashes are missing are left out)
+    split_inputs_sha256: dict[str, str] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        if self.inputs_sha256 is None:
+            self.inputs_sha256 = inputs_sha256(self.files, self.splits)
+        if not self.split_inputs_sha256:
+            self.split_inputs_sha256 = self._split_inputs()
+
+    def _split_inputs(self) -> dict[str, str]:
+        if not isinstance(self.splits, dict):
+            return {}
+        out = {}
+        for split, ids in sorted(self.splits.items()):
+            digest = inputs_sha256(self.files, {split: ids}) if ids else None
+            if digest is not None:
+                out[split] = digest
+        return out
 
     def to_json(self) -> str:
         return canonical_json(plain(dataclasses.asdict(self)))
@@ -141,7 +195,8 @@ class Manifest:
     def from_json(cls, text: str, source: str = "manifest.json") -> Manifest:
         data = _load_object(text, "gi-bench manifest", source)
         return _take(cls, data, "gi-bench manifest", source,
-                     defaults={"kind": None, "ground_truth": "none", "views": {}, "references": {}})
+                     defaults={"kind": None, "ground_truth": "none", "views": {}, "references": {},
+                               "inputs_sha256": None, "split_inputs_sha256": {}})
 
     @classmethod
     def load(cls, path: str | Path) -> Manifest:
@@ -229,6 +284,11 @@ class Manifest:
                          expected_view_files(vids, ground_truth=self.ground_truth == "included",
                                              path_traced=self._path_traced(sid))}
         problems.extend(self._check_references(listed))
+        computed = inputs_sha256(self.files, self.splits)
+        if computed is not None and self.inputs_sha256 != computed:
+            problems.append(f"inputs_sha256 is {self.inputs_sha256!r} but the inputs' hashes in files give {computed}")
+        if self.split_inputs_sha256 != self._split_inputs():
+            problems.append("split_inputs_sha256 does not match the inputs' hashes in files")
         for rel in sorted(expected - set(self.files)):
             problems.append(f"no sha256 for {rel}")
         for rel in sorted(set(self.files) - expected):
@@ -426,6 +486,9 @@ class SceneRun:
     started_utc: str | None = None
     finished_utc: str | None = None
     worker: str | None = None
+    # the renderer the worker ran (variant, versions, device with its CPU or GPU name, libLLVM,
+    # threads): host facts that content files leave out; absent from older run logs and without references
+    renderer: dict | None = None
 
 
 @dataclass

@@ -11,7 +11,9 @@ Each scene's ``meta.json`` drops the withheld file records and marks its referen
 statistics ``"withheld": true`` (how many queries were dropped and how noisy the references
 are stays public: it is part of what a submission is measured against); the manifest says
 ``"ground_truth": "withheld"`` and lists the new hashes. ``run.json`` (how and where the
-source was made) is not copied.
+source was made) is not copied. Beside the data go a dataset card (``README.md``, with the YAML
+header of Hugging Face dataset repositories) and Croissant 1.0 metadata (``croissant.json``),
+both made from the published manifest and files (`gi_bench.dataset.card`).
 
 The source is checked in full first (manifest against every file's sha256), the copy is
 built in a scratch folder beside the target and renamed into place when complete, so a
@@ -26,6 +28,7 @@ import shutil
 from dataclasses import dataclass
 from pathlib import Path
 
+from gi_bench.dataset.card import write_card
 from gi_bench.dataset.layout import (
     GROUND_TRUTH_NAME,
     META_NAME,
@@ -123,6 +126,7 @@ def publish_dataset(src: str | Path, out: str | Path) -> PublishReport:
         if leftover:  # a bug here must never produce a dataset that looks fine
             raise RuntimeError(f"published copy failed its own check: {leftover[:3]}")
         atomic_write_text(tmp_layout.manifest_path, published.to_json())
+        write_card(tmp)  # README.md (Hugging Face dataset card) and croissant.json, from the manifest just written
         if out.exists():
             out.rmdir()  # empty, checked above
         tmp.rename(out)

@@ -60,6 +60,17 @@ class SplitInfo:
     manifest_sha256: str
     scene_ids: list[str]
 
+    def hashes(self) -> dict:
+        """The dataset's hashes for submission and results records: ``manifest_sha256`` (this copy's
+        manifest.json bytes) and ``inputs_sha256`` (what a model sees of this split's scenes, the same on
+        every machine that regenerates them and in a dataset of this split alone; left out when the
+        manifest lacks an input's hash)."""
+        out = {"manifest_sha256": self.manifest_sha256}
+        digest = self.manifest.split_inputs_sha256.get(self.split)
+        if digest is not None:
+            out["inputs_sha256"] = digest
+        return out
+
     def identity(self) -> dict:
         """What identifies the data a model was trained on (for the checkpoint's `training` record)."""
         return {"path": str(self.root), "manifest_sha256": self.manifest_sha256, "preset": self.manifest.preset,

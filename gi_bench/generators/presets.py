@@ -72,6 +72,9 @@ class Preset:
     num_scenes: int
     split_fractions: tuple[float, float, float] = (0.8, 0.1, 0.1)
     split_ranges: dict[str, tuple[int, int]] = field(default_factory=lambda: dict(DEFAULT_SPLIT_RANGES))
+    # fixed scene counts per split (a versioned benchmark): the full dataset holds exactly these,
+    # a smaller one keeps their proportions (`split_counts`); None: `split_fractions` decide
+    split_sizes: dict[str, int] | None = None
     # floorplan
     min_rooms: int = 1
     max_rooms: int = 3
@@ -119,6 +122,9 @@ class Preset:
     split_settings: dict[str, dict[str, Any]] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
+        if self.split_sizes is not None:
+            if set(self.split_sizes) != set(SPLITS) or sum(self.split_sizes.values()) != self.num_scenes:
+                raise ValueError(f"preset {self.name!r}: split_sizes must give every split and sum to num_scenes")
         for split, overrides in self.split_settings.items():
             if split not in SPLITS:
                 raise ValueError(f"preset {self.name!r}: split_settings names unknown split {split!r}")
@@ -166,11 +172,37 @@ class Preset:
         if num_scenes < 3:
             counts["train"] = num_scenes
             return counts
+        if self.split_sizes is not None:
+            # exact integer proportions of the fixed sizes (the full count gives them exactly)
+            total = sum(self.split_sizes.values())
+            for s in ("val", "test"):
+                counts[s] = max(1, num_scenes * self.split_sizes[s] // total)
+            counts["train"] = num_scenes - counts["val"] - counts["test"]
+            return counts
         fr = dict(zip(SPLITS, self.split_fractions, strict=True))
         for s in ("val", "test"):
             counts[s] = max(1, int(num_scenes * fr[s]))
         counts["train"] = num_scenes - counts["val"] - counts["test"]
         return counts
+
+    def split_size(self, split: str) -> int:
+        """How many scenes `split` has in the preset's full dataset."""
+        return self.split_counts(self.num_scenes)[split]
+
+    def split_scene_indices(self, split: str, count: int | None = None) -> list[tuple[str, int]]:
+        """(split, global index) of the first `count` scenes of one split (default: all the preset's
+        full dataset holds): the same scenes a full run makes. ValueError past the split's size when
+        the preset fixes its sizes, or past the split's index range."""
+        if split not in SPLITS:
+            raise ValueError(f"unknown split {split!r}; choose one of {', '.join(SPLITS)}")
+        size = self.split_size(split)
+        count = size if count is None else int(count)
+        if self.split_sizes is not None and count > size:
+            raise ValueError(f"preset {self.name!r} fixes its {split} split at {size} scenes, asked for {count}")
+        start, stop = self.split_ranges[split]
+        if count > stop - start:
+            raise ValueError(f"preset {self.name!r} holds at most {stop - start} {split} scenes")
+        return [(split, start + k) for k in range(count)]
 
     def scene_indices(self, num_scenes: int) -> list[tuple[str, int]]:
         """(split, global scene index) pairs: the first scenes of each split's range."""
@@ -223,6 +255,32 @@ PRESETS: dict[str, Preset] = {
             # metric over them moves far less than between scenes) at the precise 3 % target
             split_settings={"train": dict(TRAIN_REFERENCES), "val": {"query_points": 16_384},
                             "test": {"query_points": 16_384}},
+        ),
+        Preset(
+            name="v1",
+            description=(
+                "The gi-bench v1 benchmark: 2,000 train, 32 val and 64 test scenes of 1-3 rooms with "
+                "every kind of light (panels, lamps, strips, daylight through windows), 20,000 scene "
+                "points each; its test split is what the leaderboard scores."
+            ),
+            num_scenes=2_096,
+            split_sizes={"train": 2_000, "val": 32, "test": 64},
+            min_rooms=1,
+            max_rooms=3,
+            exterior_emitter=True,
+            scene_points=20_000,
+            query_points=16_384,
+            reference_target_rel_error=0.05,
+            reference_min_spp=32,
+            reference_max_spp=1024,
+            views=2,
+            view_width=128,
+            view_height=96,
+            view_pt_spp=64,
+            # sized so that each split regenerates on a 2-core machine in about an hour: train scenes
+            # get 8,192 surface queries (the published method's per-scene batch) at the train target,
+            # capped at 128 samples; val/test the 5 % target on 16,384 surface queries and 2 views
+            split_settings={"train": dict(TRAIN_REFERENCES, query_points=8_192, min_spp=16, max_spp=128)},
         ),
         Preset(
             name="paper",

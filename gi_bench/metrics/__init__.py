@@ -4,8 +4,10 @@
   registry ``QUERY_METRICS``.
 - `gi_bench.metrics.image`: PSNR, SSIM (after one fixed tone mapping), HDR-FLIP, LPIPS (offline
   only) on [H, W, 3] shaded radiance views; registry ``IMAGE_METRICS``.
-- `gi_bench.metrics.noise`: the floor each query metric has from the reference's own standard error.
+- `gi_bench.metrics.noise`: the floor each query metric has from the reference's own standard error, and
+  relMSE corrected for it (``relmse_corrected``).
 - `gi_bench.metrics.aggregate`: per-scene scores, then the mean over scenes.
+- `gi_bench.metrics.intervals`: bootstrap confidence intervals of those means over scenes, paired comparisons.
 
 Every metric declares whether higher is better (``MetricSpec.higher_is_better``) and raises
 `MetricInputError` (a ``ValueError`` and a gi-bench ``UsageError``) on inputs it cannot score.
@@ -23,7 +25,8 @@ from gi_bench.metrics.image import (
     tonemap,
     tonemap_exposure,
 )
-from gi_bench.metrics.noise import NoiseFloor, noise_floors
+from gi_bench.metrics.intervals import bootstrap_ci, paired_difference
+from gi_bench.metrics.noise import NoiseFloor, noise_floors, relmse_corrected
 from gi_bench.metrics.query import (
     QUERY_METRICS,
     MetricInputError,
@@ -46,6 +49,7 @@ __all__ = [
     "NoiseFloor",
     "aggregate_queries",
     "aggregate_views",
+    "bootstrap_ci",
     "get_image_metric",
     "get_query_metric",
     "hdr_flip",
@@ -54,9 +58,11 @@ __all__ = [
     "lpips_available",
     "mean_over_scenes",
     "noise_floors",
+    "paired_difference",
     "psnr_log1p",
     "psnr_tonemapped",
     "relmse",
+    "relmse_corrected",
     "score_queries",
     "score_view",
     "smape",

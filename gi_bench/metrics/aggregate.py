@@ -22,10 +22,19 @@ from collections.abc import Mapping
 import numpy as np
 
 from gi_bench.metrics.image import IMAGE_METRICS, score_view
-from gi_bench.metrics.noise import DEFAULT_DRAWS, noise_floors
+from gi_bench.metrics.noise import DEFAULT_DRAWS, NOISE_CORRECTED_METRICS, noise_floors
 from gi_bench.metrics.query import QUERY_METRICS, MetricInputError, MetricSpec, score_queries
 
 PSNR_CAP_DB = 100.0
+
+AGGREGATED_QUERY_METRICS: Mapping[str, MetricSpec] = {
+    "relmse": QUERY_METRICS["relmse"],
+    **NOISE_CORRECTED_METRICS,
+    **QUERY_METRICS,
+}
+"""Every query metric `aggregate_queries` reports per scene: ``QUERY_METRICS`` and, after ``relmse``, the
+noise-corrected ``relmse_corrected`` (which needs the reference's standard error, so it is not in
+``QUERY_METRICS``, whose functions take (pred, gt) only)."""
 
 
 def _capped(value: float, spec: MetricSpec) -> float:
@@ -79,10 +88,10 @@ def aggregate_queries(
     Returns::
 
         {"n_scenes": S,
-         "per_scene": {scene_id: {metric: value}},
+         "per_scene": {scene_id: {metric: value}},   # QUERY_METRICS and relmse_corrected
          "mean": {metric: mean over scenes},
          "n_infinite": {metric: scenes with a ±inf value},
-         "per_scene_noise_floor": {scene_id: {metric: floor}},
+         "per_scene_noise_floor": {scene_id: {metric: floor}},   # QUERY_METRICS only
          "noise_floor": {metric: mean over scenes of the floors},
          "noise_floor_method": {metric: "closed_form" | "monte_carlo"},
          "noise_floor_draws": draws,
@@ -97,13 +106,15 @@ def aggregate_queries(
     methods: dict[str, str] = {}
     for scene_id, (pred, gt, sigma) in scenes.items():
         try:
-            per_scene[scene_id] = score_queries(pred, gt)
+            scores = {**score_queries(pred, gt),
+                      **{name: spec.function(pred, gt, sigma) for name, spec in NOISE_CORRECTED_METRICS.items()}}
+            per_scene[scene_id] = {name: scores[name] for name in AGGREGATED_QUERY_METRICS}
             scene_floors = noise_floors(gt, sigma, rng=scene_seed(seed, scene_id), draws=draws)
         except MetricInputError as exc:
             raise MetricInputError(f"scene {scene_id!r}: {exc}") from None
         floors[scene_id] = {name: f.value for name, f in scene_floors.items()}
         methods = {name: f.method for name, f in scene_floors.items()}
-    means, n_infinite = mean_over_scenes(per_scene, QUERY_METRICS)
+    means, n_infinite = mean_over_scenes(per_scene, AGGREGATED_QUERY_METRICS)
     floor_means, _ = mean_over_scenes(floors, QUERY_METRICS)
     return {
         "n_scenes": len(per_scene),

@@ -18,11 +18,16 @@ How each floor is computed:
   standard error (sample std / sqrt(draws)). ``psnr_log1p`` is averaged in dB, over draws.
 
 With σ = 0 every floor is exact: 0, and +inf for ``psnr_log1p``.
+
+``relmse_corrected`` removes that floor from a model's relMSE instead of showing it beside it:
+``mean(((p − g)² − σ²) / (g² + ε))`` = relMSE − relMSE floor, an estimate of the relMSE against the
+noise-free truth (see its docstring; ``NOISE_CORRECTED_METRICS`` is its registry entry).
 """
 
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass
 
 import numpy as np
@@ -31,6 +36,7 @@ from gi_bench.metrics.query import (
     QUERY_METRICS,
     RELMSE_EPS,
     MetricInputError,
+    MetricSpec,
     as_checked_array,
 )
 
@@ -60,6 +66,37 @@ def relmse_floor(gt, sigma) -> float:
     """Closed-form relMSE floor ``mean(σ² / (g² + ε))`` (unclipped Gaussian noise). Shapes [M, 3]."""
     g, s = _check(gt, sigma)
     return float(np.mean(s * s / (g * g + RELMSE_EPS)))
+
+
+def relmse_corrected(pred, gt, sigma) -> float:
+    """relMSE corrected for reference noise: ``mean(((p − g)² − σ²) / (g² + ε))``, ε = 0.01 (W·m⁻²)².
+
+    Shapes [M, 3] each: the prediction ``p``, the reference ``g`` and its standard error ``σ`` (per query and
+    channel). Why: the reference is ``g = t + e`` with the truth ``t``, ``E[e] = 0``, ``Var e = σ²``, so
+    ``E[(p − g)²] = (p − t)² + σ²`` for a ``p`` independent of ``e``: the raw relMSE carries the closed-form
+    noise floor ``mean(σ² / (g² + ε))`` on top of the error against the truth, and this is the raw value
+    minus that floor. Approximation: the denominator uses the noisy ``g`` in place of ``t`` (the truth is not
+    known), so the estimate is unbiased only to first order in ``σ / g``; it also takes σ as exact (it is
+    itself an estimate) and ignores any correlation between ``e`` and the estimated σ.
+
+    Unitless; lower is better; ≈ 0 in expectation for a prediction equal to the truth, ≈ the floor for one
+    equal to a second, independent reference; it can be slightly negative by chance (the noise term is
+    subtracted in expectation, not draw by draw). Equals `relmse` when σ = 0.
+    """
+    p = as_checked_array("pred", pred, ndim=2)
+    g, s = _check(gt, sigma)
+    if p.shape != g.shape:
+        raise MetricInputError(f"pred and gt must have the same shape, got {list(p.shape)} and {list(g.shape)}")
+    return float(np.mean(((p - g) ** 2 - s * s) / (g * g + RELMSE_EPS)))
+
+
+NOISE_CORRECTED_METRICS: Mapping[str, MetricSpec] = {
+    "relmse_corrected": MetricSpec(
+        relmse_corrected, False, "1",
+        "relMSE minus the references' noise term, mean(((p-g)^2 - s^2)/(g^2+0.01)), s = reference stderr; "
+        "~0 for the truth"),
+}
+"""Query metrics that need the reference's standard error too: ``function(pred, gt, sigma)``."""
 
 
 def noisy_reference(gt: np.ndarray, sigma: np.ndarray, rng: np.random.Generator) -> np.ndarray:

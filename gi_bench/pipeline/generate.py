@@ -87,7 +87,7 @@ from gi_bench.pipeline.views import (
 )
 from gi_bench.points import sample_query_points, sample_scene_points
 from gi_bench.progress import Progress, auto_progress
-from gi_bench.render.backend import RENDER_DEVICES, set_render_device
+from gi_bench.render.backend import RENDER_DEVICES, content_renderer, set_render_device
 from gi_bench.render.ground_truth import ReferenceSettings, query_ground_truth
 from gi_bench.render.mitsuba_scene import needs_centring, to_mitsuba
 from gi_bench.render.views import place_cameras
@@ -106,7 +106,8 @@ class GenerateConfig:
 
     out: Path
     preset: str = "tiny"
-    num_scenes: int | None = None  # None: the preset's num_scenes
+    num_scenes: int | None = None  # None: the preset's num_scenes (with `split`: that split's scenes of it)
+    split: str | None = None  # only this split's scenes (its first num_scenes), the same as a full run's
     seed: int = 0
     workers: int = 1
     overwrite: bool = False
@@ -142,11 +143,13 @@ class GenerateConfig:
                 problems.append(f"--split-setting: {exc}; pass SPLIT.FIELD=VALUE with SPLIT one of "
                                 f"{', '.join(SPLITS)} and FIELD one of {', '.join(SPLIT_SETTING_FIELDS)}")
                 preset = None
-        if self.num_scenes is not None and (not is_int(self.num_scenes) or self.num_scenes < 1):
+        if self.split is not None and self.split not in SPLITS:
+            problems.append(f"unknown split {self.split!r}; pass --split with one of {', '.join(SPLITS)}")
+        elif self.num_scenes is not None and (not is_int(self.num_scenes) or self.num_scenes < 1):
             problems.append(f"--num-scenes must be at least 1, got {self.num_scenes!r}; pass a positive count")
         elif preset is not None:
             try:
-                preset.scene_indices(self.resolved_num_scenes(preset))
+                self.scene_indices(preset)
             except ValueError as exc:
                 problems.append(f"{exc}; pass a smaller --num-scenes")
         if not is_int(self.seed) or self.seed < 0:
@@ -173,6 +176,12 @@ class GenerateConfig:
     def resolved_num_scenes(self, preset) -> int:
         return preset.num_scenes if self.num_scenes is None else int(self.num_scenes)
 
+    def scene_indices(self, preset) -> list[tuple[str, int]]:
+        """(split, global index) of the scenes this run makes (ValueError when there are too few)."""
+        if self.split is not None:
+            return preset.split_scene_indices(self.split, self.num_scenes)
+        return preset.scene_indices(self.resolved_num_scenes(preset))
+
 
 @dataclass(frozen=True)
 class PlannedScene:
@@ -187,7 +196,7 @@ def plan_scenes(config: GenerateConfig) -> tuple[Any, list[PlannedScene]]:
     if problems:
         raise UsageError(" / ".join(problems))
     preset = config.resolved_preset()
-    pairs = preset.scene_indices(config.resolved_num_scenes(preset))
+    pairs = config.scene_indices(preset)
     return preset, [PlannedScene(s, i, scene_id(s, i)) for s, i in pairs]
 
 
@@ -218,6 +227,7 @@ class SceneResult:
     started_utc: str | None = None  # when the task began and ended, on the worker's clock (run.json)
     finished_utc: str | None = None
     worker: str | None = None  # "host:pid" of the process that ran the task (run.json)
+    renderer: dict | None = None  # the worker's Mitsuba backend with its CPU/GPU name (run.json only)
 
 
 def scene_meta_from(scene, preset, seed: int, split: str, index: int, scene_points, queries,
@@ -285,10 +295,10 @@ def _references(scene, preset, split: str, seed: int, index: int, queries):
 
 def _reference_meta(gt) -> dict:
     """Reference statistics for meta.json: content only (timings go to run.json). The
-    renderer is named (variant, versions, device kind) but not the host's paths."""
+    renderer is named (variant, versions, device kind) but not the host's CPU name or paths
+    (those are in run.json: `SceneRun.renderer`)."""
     stats = {k: v for k, v in gt.stats.items() if k not in ("timing", "backend")}
-    backend = gt.stats.get("backend", {})
-    stats["renderer"] = {k: backend.get(k) for k in ("variant", "mitsuba_version", "drjit_version", "device")}
+    stats["renderer"] = content_renderer(gt.stats.get("backend", {}))
     return plain(stats)
 
 
@@ -402,7 +412,8 @@ def generate_scene_task(config: GenerateConfig, split: str, index: int) -> Scene
     return SceneResult(sid, split, int(index), meta, time.perf_counter() - t0,
                        reference_timing=None if gt is None else gt.stats.get("timing"),
                        view_timing=None if gt is None else view_timings(views),
-                       started_utc=started, finished_utc=utc_now(), worker=f"{socket.gethostname()}:{os.getpid()}")
+                       started_utc=started, finished_utc=utc_now(), worker=f"{socket.gethostname()}:{os.getpid()}",
+                       renderer=None if gt is None else plain(gt.stats.get("backend")))
 
 
 def _check_same_scene(final: Path, tmp: Path, meta: SceneMeta) -> None:
@@ -779,7 +790,7 @@ def generate_dataset(config: GenerateConfig, progress: Progress | None = None) -
                                                              views=result.view_timing,
                                                              started_utc=result.started_utc,
                                                              finished_utc=result.finished_utc,
-                                                             worker=result.worker)
+                                                             worker=result.worker, renderer=result.renderer)
                     done += 1
                     progress.scene_done(result.scene_id, "generated", result.wall_s, done, len(plan))
                     run_log.write(force=False)

@@ -108,7 +108,7 @@ from gi_bench.files import (
 )
 from gi_bench.pipeline.views import ViewSettings, render_scene_views, view_meta, view_rows, view_timings
 from gi_bench.points import sample_query_points, sample_scene_points
-from gi_bench.render.backend import RENDER_DEVICES, load_mitsuba, set_render_device
+from gi_bench.render.backend import RENDER_DEVICES, content_renderer, load_mitsuba, set_render_device
 from gi_bench.render.estimator import PROBE_OFFSET
 from gi_bench.render.ground_truth import ReferenceSettings, query_ground_truth
 from gi_bench.render.mitsuba_scene import ConversionWarning, needs_centring, to_mitsuba
@@ -754,8 +754,7 @@ def _views(config: RenderConfig, inputs: _Inputs, query_id: np.ndarray):
 def _reference_stats(queries: _Queries, refs: _References) -> dict:
     """meta.json's ``references``: the estimator's statistics, the renderer, the counts and drops."""
     stats = {k: v for k, v in refs.stats.items() if k not in ("timing", "backend")}
-    backend = refs.stats.get("backend", {})
-    stats["renderer"] = {k: backend.get(k) for k in ("variant", "mitsuba_version", "drjit_version", "device")}
+    stats["renderer"] = content_renderer(refs.stats.get("backend", {}))  # the CPU name: run.json only
     stats["queries_in"] = int(len(queries.values))
     stats["queries_rendered"] = refs.rendered
     stats["queries_kept"] = int(len(refs.kept))

@@ -30,6 +30,7 @@ from gi_bench.dataset.exr import channel_names, write_exr, write_png_preview
 from gi_bench.dataset.layout import view_file_names, view_id
 from gi_bench.dataset.manifest import FileRecord
 from gi_bench.files import atomic_write_text, sha256_file
+from gi_bench.render.backend import content_renderer
 from gi_bench.render.emitters import DEFAULT_EMITTER_SAMPLING
 from gi_bench.render.views import PIXEL_CLASSES, PT_MAX_DEPTH, ViewResult, render_view
 
@@ -166,19 +167,16 @@ EXR_LAYERS: tuple[str, ...] = ("beauty", "albedo", "normal", "position", "depth"
                                "stderr", "spp", "pixel_class")
 
 
-RENDERER_KEYS: tuple[str, ...] = ("variant", "mitsuba_version", "drjit_version", "device")
-
-
 def write_view(folder: str | Path, result: ViewResult, view_index: int | None = None) -> dict[str, Path]:
     """Write a view's files under ``folder/views/`` (names: `view_file_names`); returns the paths.
 
     view_index: the integer the view's raster rows carry in the ``view_id`` column of
     queries.parquet (recorded beside the file-name id). The JSON holds content only (camera,
     resolution, counts, estimator settings and noise statistics, path-traced spp and seed,
-    the renderer's variant and versions) and no wall times, thread counts or host paths, so
-    reruns on any executor write the same bytes; `ViewResult.stats["seconds"]` and
-    `ViewResult.pt_seconds` are for the caller's run log. The JSON is written last, so a
-    view whose JSON exists has all its files.
+    the renderer's variant, versions and device kind) and no wall times, thread counts, host
+    paths or CPU/GPU names, so reruns on any executor and machine write the same bytes;
+    `ViewResult.stats["seconds"]` and `ViewResult.pt_seconds` are for the caller's run log. The
+    JSON is written last, so a view whose JSON exists has all its files.
     """
     folder = Path(folder)
     names = view_file_names(result.view_id)
@@ -208,7 +206,7 @@ def write_view(folder: str | Path, result: ViewResult, view_index: int | None = 
         "path_traced": None if result.pt_image is None else {
             "integrator": "path", "max_depth": PT_MAX_DEPTH, "sampler": "independent", "pixel_filter": "box",
             "spp": result.pt_spp, "seed": result.pt_seed},
-        "renderer": {k: result.stats.get("backend", {}).get(k) for k in RENDERER_KEYS},
+        "renderer": content_renderer(result.stats.get("backend", {})),
         "files": files,
         "exr_layers": {k: list(channel_names(k, 1 if v.ndim == 2 else v.shape[2])) for k, v in layers.items()},
         "png_exposure": exposure,

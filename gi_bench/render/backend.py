@@ -94,6 +94,24 @@ class BackendInfo:
         return asdict(self)
 
 
+# the renderer as content files (meta.json, view JSON) name it: never the host's CPU or GPU name,
+# library paths or thread counts, which differ between machines (those go to run.json)
+CONTENT_RENDERER_KEYS = ("variant", "mitsuba_version", "drjit_version", "device")
+
+
+def device_kind(device: str | None) -> str | None:
+    """The kind, "cpu" or "cuda", of a `BackendInfo.device` such as "cpu: AMD EPYC 7B13" (None stays None)."""
+    return None if device is None else str(device).split(":", 1)[0].strip()
+
+
+def content_renderer(backend: dict) -> dict:
+    """The renderer of a `BackendInfo.to_dict()` for content files: variant, versions and the device
+    kind only ("cpu" / "cuda"), so regenerating on another machine writes the same bytes."""
+    out = {k: backend.get(k) for k in CONTENT_RENDERER_KEYS}
+    out["device"] = device_kind(out["device"])
+    return out
+
+
 # what `load_mitsuba()` picks: "auto" (CUDA when usable, else LLVM), "cpu" (the LLVM variant)
 # or "cuda" (fail if there is none); the CLI's --render-device, set through `set_render_device`
 RENDER_DEVICES = ("auto", "cpu", "cuda")

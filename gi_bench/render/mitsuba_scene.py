@@ -98,6 +98,12 @@ class ShapeGroup:
     source_mesh, source_face: [F] int32, for every triangle of a merged mesh, the index into
         `Scene.meshes` and the face index in that mesh (None for light shapes).
     light: index into `Scene.lights` for a light shape, else None.
+    vertices, faces: the shape's triangles in WORLD coordinates as the scene holds them ([V, 3]
+        float32 mesh vertices, float64 for light shapes; [F, 3] vertex indices, row = Mitsuba's
+        ``prim_index``), before any centring and before Mitsuba's float32 copy: what exact
+        float64 hit computations use (`gi_bench.render.views`).
+    face_albedo: [F, 3] float32 per-face diffuse albedo given to Mitsuba (``face_color``), or None
+        for light shapes (black).
     """
 
     name: str
@@ -107,6 +113,9 @@ class ShapeGroup:
     source_mesh: np.ndarray | None = None
     source_face: np.ndarray | None = None
     light: int | None = None
+    vertices: np.ndarray | None = field(default=None, repr=False)
+    faces: np.ndarray | None = field(default=None, repr=False)
+    face_albedo: np.ndarray | None = field(default=None, repr=False)
 
     @property
     def num_faces(self) -> int:
@@ -486,6 +495,7 @@ def to_mitsuba(scene: Scene, allow_dark: bool = False, vertex_normals: bool = Fa
     def add_merged(name: str, kind: GroupKind, parts: list[_CleanMesh], is_glossy: bool,
                    emission: tuple[float, float, float] | None) -> None:
         v, f, src_mesh, src_face = _merge(parts)
+        world = v
         if shift:
             v = v.astype(np.float64) - origin
         attrs = _face_values(parts, log, glossy=is_glossy)
@@ -494,7 +504,8 @@ def to_mitsuba(scene: Scene, allow_dark: bool = False, vertex_normals: bool = Fa
         shape = _build_mesh(mi, name, v, f, normals, attrs, bsdfs["glossy" if is_glossy else "diffuse"], emitter)
         groups.append(ShapeGroup(name=name, kind=kind, shape=shape,
                                  emission=np.zeros(3) if emission is None else np.asarray(emission, np.float64),
-                                 source_mesh=src_mesh, source_face=src_face))
+                                 source_mesh=src_mesh, source_face=src_face, vertices=world, faces=f,
+                                 face_albedo=np.asarray(attrs[FACE_COLOR], np.float32)))
 
     if diffuse:
         add_merged("diffuse", "diffuse", diffuse, False, None)
@@ -533,6 +544,7 @@ def to_mitsuba(scene: Scene, allow_dark: bool = False, vertex_normals: bool = Fa
         name = f"light_{index}_{_safe_id(light.name)}"
         _light_to_world(mi, light, log)  # warns about non-rigid transforms
         vertices, faces = light_mesh(light)
+        world = vertices
         if shift:
             vertices = vertices - origin
         emitter = None
@@ -541,7 +553,8 @@ def to_mitsuba(scene: Scene, allow_dark: bool = False, vertex_normals: bool = Fa
             light_emitters += 1
         shape = _build_mesh(mi, name, vertices, faces, None, {}, black, emitter)
         shape.set_id(name)
-        groups.append(ShapeGroup(name=name, kind="light", shape=shape, emission=radiance, light=index))
+        groups.append(ShapeGroup(name=name, kind="light", shape=shape, emission=radiance, light=index,
+                                 vertices=world, faces=np.asarray(faces, np.int64)))
 
     emitters = light_emitters + len(directional) + sum(1 for g in groups if g.kind == "emissive")
     if emitters == 0 and not allow_dark:

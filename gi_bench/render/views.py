@@ -10,7 +10,9 @@ every solid and wall, looking slightly down at the far part of the room or a pla
   top; pixel (px, py) looks through film point ((px + 0.5) / W, (py + 0.5) / H)). Every hit
   is classified (`PIXEL_CLASSES`): a hit on the front face of a Lambertian scene surface is a
   query candidate ``[x y z nx ny nz albedo_r albedo_g albedo_b]`` (the hit position, the
-  geometric normal of the face, the diffuse reflectance Mitsuba's BSDF reports there); misses,
+  geometric normal of the face, the face's diffuse albedo), computed in float64 from the scene's
+  own triangles and rounded to float32 once, so the rows are the same bits on every machine
+  (Mitsuba only proposes the triangles: `exact_primary_hits`); misses,
   UsdLux light prims (they reflect nothing: not query points), back faces and non-Lambertian
   (glossy) surfaces are not.
 - **ground truth**: `estimate_irradiance` on the candidates (the same probe-ray estimator and
@@ -22,7 +24,7 @@ every solid and wall, looking slightly down at the far part of the room or a pla
   shading is exact for Lambertian surfaces (``Lo = Le + ρ/π · E``); pixels of other classes
   carry only their emission (rejected candidates on black faces are thereby exact; occluded
   ones, which need a surface within 0.5 mm, are rare and counted). AOVs from the same primary
-  hits (no second renderer pass): ``albedo``, ``normal`` (geometric, as Mitsuba reports it;
+  hits (no second renderer pass): ``albedo``, ``normal`` (geometric, from the winding;
   it points away from the camera on back faces), ``position``, ``depth`` (distance along the
   primary ray, in metres), ``emission``, ``irradiance`` and ``stderr`` (query pixels), and
   ``spp`` and ``pixel_class`` (codes of `PIXEL_CLASSES`). Pixels without a value hold 0.
@@ -191,10 +193,11 @@ def _try_camera(scene: Scene, room: Room, pieces: np.ndarray, rng: np.random.Gen
         if not good.any():
             return None
         look_xy = targets_far[np.flatnonzero(good)[0]]
-    horizontal = float(np.hypot(*(look_xy - pos[:2])))
+    dx, dy = float(look_xy[0] - pos[0]), float(look_xy[1] - pos[1])
+    horizontal = math.sqrt(dx * dx + dy * dy)  # not hypot/tan of libm: the camera's bits are the same everywhere
     if horizontal < MIN_TARGET_DISTANCE:
         return None
-    target = np.array([look_xy[0], look_xy[1], pos[2] - horizontal * math.tan(pitch)])
+    target = np.array([look_xy[0], look_xy[1], pos[2] - horizontal * portable_tan(pitch)])
     target[2] = max(target[2], room.floor_z + 0.1)
     axis = (target - pos) / np.linalg.norm(target - pos)
     steps = pos + np.linspace(0.05, FREE_VIEW_DISTANCE, 16)[:, None] * axis
@@ -367,6 +370,39 @@ def place_cameras_without_rooms(scene: Scene, k: int, rng: np.random.Generator, 
 
 
 # --- rays ---------------------------------------------------------------------------------------
+#
+# Everything that decides a view raster's query rows is computed from IEEE-754 +, −, ×, ÷ and
+# sqrt in float64 alone (each correctly rounded, so the same bits on every machine): no libm
+# transcendental (tan, hypot differ in the last bit between CPUs and C libraries), no BLAS
+# (np.linalg.norm of a vector calls a CPU-specific dot kernel), no einsum, and no value of
+# Mitsuba's float32 JIT arithmetic (it follows the host's instruction set).
+
+
+def portable_tan(x: float) -> float:
+    """tan(x) for |x| < π/2 from +, −, ×, ÷ alone (the Taylor series of sin and cos to 30 terms,
+    in Horner form), so every IEEE-754 machine gives the same bits; within 1e-15 (relative) of
+    tan for |x| <= 1.3 (camera pitches and half fields of view)."""
+    x = float(x)
+    x2 = x * x
+    s = c = 1.0
+    for k in range(30, 0, -1):
+        s = 1.0 - x2 / float((2 * k) * (2 * k + 1)) * s
+        c = 1.0 - x2 / float((2 * k - 1) * (2 * k)) * c
+    return x * s / c
+
+
+def _dot3(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """[...] float64 dot products of [..., 3] arrays, summed x, y, z in that order."""
+    return a[..., 0] * b[..., 0] + a[..., 1] * b[..., 1] + a[..., 2] * b[..., 2]
+
+
+def _cross3(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    return np.stack([a[..., 1] * b[..., 2] - a[..., 2] * b[..., 1], a[..., 2] * b[..., 0] - a[..., 0] * b[..., 2],
+                     a[..., 0] * b[..., 1] - a[..., 1] * b[..., 0]], axis=-1)
+
+
+def _length3(a: np.ndarray) -> np.ndarray:
+    return np.sqrt(_dot3(a, a))
 
 
 def camera_frame(camera: Camera) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -376,27 +412,28 @@ def camera_frame(camera: Camera) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     up = np.asarray(camera.up, np.float64)
     if not (np.isfinite(pos).all() and np.isfinite(fwd).all() and np.isfinite(up).all()):
         raise ValueError(f"camera {camera.name!r} has non-finite position, target or up")
-    if np.linalg.norm(fwd) < 1e-9:
+    if _length3(fwd) < 1e-9:
         raise ValueError(f"camera {camera.name!r}: target equals position")
-    fwd /= np.linalg.norm(fwd)
-    right = np.cross(fwd, up)
-    if np.linalg.norm(right) < 1e-6:
+    fwd = fwd / _length3(fwd)
+    right = _cross3(fwd, up)
+    if _length3(right) < 1e-6:
         raise ValueError(f"camera {camera.name!r}: up vector is parallel to the view direction")
-    right /= np.linalg.norm(right)
-    return fwd, right, np.cross(right, fwd)
+    right = right / _length3(right)
+    return fwd, right, _cross3(right, fwd)
 
 
 def pixel_directions(camera: Camera, width: int, height: int) -> np.ndarray:
-    """[H·W, 3] float64 unit directions through the pixel centres, row-major from the top-left."""
+    """[H·W, 3] float64 unit directions through the pixel centres, row-major from the top-left
+    (the same bits on every machine: see the comment above)."""
     if not 0.0 < camera.fov_deg < 180.0:
         raise ValueError(f"camera {camera.name!r}: fov_deg must be in (0, 180), got {camera.fov_deg}")
     fwd, right, up = camera_frame(camera)
-    half = math.tan(math.radians(camera.fov_deg) / 2.0)
+    half = portable_tan(math.radians(camera.fov_deg) / 2.0)
     py, px = np.mgrid[0:height, 0:width].astype(np.float64)
     x = ((px + 0.5) / width * 2.0 - 1.0) * half * (width / height)
     y = (1.0 - (py + 0.5) / height * 2.0) * half
     d = fwd + x[..., None] * right + y[..., None] * up
-    d /= np.linalg.norm(d, axis=-1, keepdims=True)
+    d = d / _length3(d)[..., None]
     return d.reshape(-1, 3)
 
 
@@ -410,6 +447,7 @@ class _Hits:
     emission: np.ndarray  # [N, 3]
     group: np.ndarray  # [N] int, index into MitsubaScene.groups (-1 miss)
     lambertian: np.ndarray  # [N] bool
+    prim: np.ndarray | None = None  # [N] int, the triangle of the group (Mitsuba's prim_index; -1 miss)
 
 
 def _primary_hits(converted, origin: np.ndarray, dirs: np.ndarray) -> _Hits:
@@ -430,7 +468,7 @@ def _primary_hits(converted, origin: np.ndarray, dirs: np.ndarray) -> _Hits:
     emission = si.emitter(scene).eval(si, valid)
     group = converted.group_index(si)
     flags = bsdf.flags()
-    out = [valid, si.t, si.p, si.n, albedo, emission, group, flags]
+    out = [valid, si.t, si.p, si.n, albedo, emission, group, flags, si.prim_index]
     dr.eval(*out)
 
     def comp(v):
@@ -440,11 +478,148 @@ def _primary_hits(converted, origin: np.ndarray, dirs: np.ndarray) -> _Hits:
     lobes = np.asarray(flags.numpy()).astype(np.int64) & int(mi.BSDFFlags.All)
     hits = _Hits(valid=valid_np, t=np.asarray(si.t.numpy(), np.float64), p=comp(si.p) + frame, n=comp(si.n),
                  albedo=comp(albedo), emission=comp(emission), group=np.asarray(group.numpy(), np.int64),
-                 lambertian=lobes == int(mi.BSDFFlags.DiffuseReflection))
+                 lambertian=lobes == int(mi.BSDFFlags.DiffuseReflection),
+                 prim=np.where(valid_np, np.asarray(si.prim_index.numpy()).astype(np.int64), -1))
     for a in (hits.t, hits.p, hits.n, hits.albedo):
         a[~valid_np] = 0.0
     hits.emission[~np.isfinite(hits.emission)] = 0.0
     return hits
+
+
+# --- exact raster hits --------------------------------------------------------------------------
+#
+# A view raster's query rows are inputs of the benchmark, so they must be the same bits on every
+# machine; Mitsuba's hit positions and normals are not (its float32 JIT arithmetic follows the
+# host's instruction set: on AMD EPYC vs Intel Xeon a quarter of the rows of a tiny view differed
+# in the last bit). Mitsuba only proposes which triangles a pixel's ray may hit: the centre ray
+# and `HIT_NEIGHBOURS` rays offset by `HIT_NEIGHBOUR_OFFSET` (radians) up, down, left and right.
+# The hit is then decided and computed in float64 from the scene's own triangles
+# (`ShapeGroup.vertices`, world frame, centring or not): Möller–Trumbore of the centre ray with
+# every proposed triangle; the nearest one that contains the ray (barycentric tolerance
+# `HIT_EDGE_TOLERANCE`) wins, ties by (group, triangle). Position v0 + u·(v1 − v0) + v·(v2 − v0)
+# from the hit's barycentrics (so exact on axis-aligned planes), depth t, geometric normal
+# normalize(cross(v1 − v0, v2 − v0)) (the winding rule), facing from the float64 normal, albedo the
+# face's own (for Lambertian groups; Mitsuba's report otherwise: images only), emission the group's
+# on the front side. A pixel whose centre ray passes within float32 error of an edge may get
+# different triangles from Mitsuba on two machines, but both proposals include the triangles on
+# both sides of that edge (the neighbour rays straddle it), so the float64 decision is the same:
+# only two edges within `HIT_NEIGHBOUR_OFFSET` of one ray, or a triangle smaller than that, can
+# still make two machines differ.
+
+HIT_NEIGHBOUR_OFFSET = 1e-4  # radians: far beyond float32 error (~1e-6 rad at metres), far below a pixel
+HIT_NEIGHBOURS = 4
+HIT_EDGE_TOLERANCE = 1e-12  # barycentric: a ray exactly on a shared edge hits at least one side
+
+
+def _group_triangles(converted, group: np.ndarray, prim: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(v0, v1, v2) [C, 3] float64 world vertices of triangle `prim` of group `group` (arrays [C])."""
+    out = np.zeros((3, len(group), 3), np.float64)
+    for g in np.unique(group):
+        sg = converted.groups[int(g)]
+        if sg.vertices is None or sg.faces is None:
+            raise ValueError(f"shape group {sg.name!r} carries no triangles; convert the scene with to_mitsuba")
+        sel = np.flatnonzero(group == g)
+        idx = np.asarray(sg.faces, np.int64)[prim[sel]]
+        for k in range(3):
+            out[k, sel] = sg.vertices[idx[:, k]]  # float32 -> float64 is exact
+    return out[0], out[1], out[2]
+
+
+def ray_triangle(origin: np.ndarray, d: np.ndarray, v0: np.ndarray, v1: np.ndarray, v2: np.ndarray
+                 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Float64 Möller–Trumbore of rays (origin [3] or [C, 3], d [C, 3]) with triangles [C, 3] each:
+    (t, u, v, det) [C]; the ray hits where det != 0, t > 0, u, v >= 0 and u + v <= 1."""
+    e1, e2 = v1 - v0, v2 - v0
+    pv = _cross3(d, e2)
+    det = _dot3(e1, pv)
+    tv = origin - v0
+    qv = _cross3(tv, e1)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        inv = 1.0 / det
+        u = _dot3(tv, pv) * inv
+        v = _dot3(d, qv) * inv
+        t = _dot3(e2, qv) * inv
+    return t, u, v, det
+
+
+def _group_lambertian(converted) -> np.ndarray:
+    """[G + 1] bool per shape group (last entry: no hit): its BSDF is purely diffuse reflection."""
+    mi, _, _ = load_mitsuba()
+    out = []
+    for g in converted.groups:
+        bsdf = g.shape.bsdf()
+        lobes = int(bsdf.flags()) & int(mi.BSDFFlags.All) if bsdf is not None else 0
+        out.append(lobes == int(mi.BSDFFlags.DiffuseReflection))
+    return np.array(out + [False], bool)
+
+
+def exact_primary_hits(converted, camera: Camera, width: int, height: int) -> tuple[_Hits, np.ndarray]:
+    """(hits, dirs) of the rays through the pixel centres, decided and computed in float64 (comment above)."""
+    dirs = pixel_directions(camera, width, height)
+    _, right, up = camera_frame(camera)
+    m = len(dirs)
+    rays = [dirs]
+    for axis in (right, up):
+        for sign in (1.0, -1.0):
+            d = dirs + (sign * HIT_NEIGHBOUR_OFFSET) * axis
+            rays.append(d / _length3(d)[:, None])
+    k = len(rays)
+    origin = np.asarray(camera.position, np.float64)
+    traced = _primary_hits(converted, origin, np.concatenate(rays))
+    key = np.where(traced.group >= 0, (traced.group << 32) | traced.prim, -1).reshape(k, m).T  # [M, K]
+    # the distinct proposed triangles of each pixel
+    skey = np.sort(key, axis=1)
+    distinct = skey >= 0
+    distinct[:, 1:] &= skey[:, 1:] != skey[:, :-1]
+    pix, col = np.nonzero(distinct)
+    ckey = skey[pix, col]
+    cgroup, cprim = ckey >> 32, ckey & 0xFFFFFFFF
+    v0, v1, v2 = _group_triangles(converted, cgroup, cprim)
+    t, u, v, det = ray_triangle(origin, dirs[pix], v0, v1, v2)
+    tol = HIT_EDGE_TOLERANCE
+    inside = (det != 0) & np.isfinite(t) & (t > 0) & (u >= -tol) & (v >= -tol) & (u + v <= 1.0 + tol)
+    # per pixel: containing candidates first, then the nearest, then the lowest (group, triangle)
+    order = np.lexsort((ckey, np.where(inside, t, np.inf), ~inside, pix))
+    head = np.ones(len(order), bool)
+    head[1:] = pix[order][1:] != pix[order][:-1]
+    best = order[head]
+    best = best[inside[best]]
+    rows = pix[best]
+
+    hits = _Hits(valid=np.zeros(m, bool), t=np.zeros(m), p=np.zeros((m, 3)), n=np.zeros((m, 3)),
+                 albedo=np.zeros((m, 3)), emission=np.zeros((m, 3)), group=np.full(m, -1, np.int64),
+                 lambertian=np.zeros(m, bool), prim=np.full(m, -1, np.int64))
+    if not len(best):
+        return hits, dirs
+    g, tri = cgroup[best], cprim[best]
+    d = dirs[rows]
+    nrm = _cross3(v1[best] - v0[best], v2[best] - v0[best])
+    nrm = nrm / _length3(nrm)[:, None]
+    facing = _dot3(nrm, d) < 0.0
+    lambertian = _group_lambertian(converted)
+    hits.valid[rows] = True
+    hits.t[rows] = t[best]
+    # on the triangle by its barycentrics: exact on axis-aligned planes (a floor at z = 0 stays 0, not ±1e-17)
+    hits.p[rows] = v0[best] + u[best][:, None] * (v1[best] - v0[best]) + v[best][:, None] * (v2[best] - v0[best])
+    hits.n[rows] = nrm
+    hits.group[rows] = g
+    hits.prim[rows] = tri
+    hits.lambertian[rows] = lambertian[g]
+    # albedo: the face's own for Lambertian groups; else what Mitsuba reported on a ray that hit that triangle
+    first_ray = np.argmax(key[rows] == ckey[best][:, None], axis=1)
+    albedo = traced.albedo.reshape(k, m, 3)[first_ray, rows]
+    emission = np.zeros((len(rows), 3))
+    for gi in np.unique(g):
+        sg = converted.groups[int(gi)]
+        sel = g == gi
+        if sg.face_albedo is not None and lambertian[gi]:
+            albedo[sel] = np.asarray(sg.face_albedo, np.float64)[tri[sel]]
+        elif sg.kind == "light":
+            albedo[sel] = 0.0
+        emission[sel & facing] = np.asarray(sg.emission, np.float64)  # one-sided, as Mitsuba's area emitters
+    hits.albedo[rows] = albedo
+    hits.emission[rows] = emission
+    return hits, dirs
 
 
 # --- the view -----------------------------------------------------------------------------------
@@ -559,15 +734,13 @@ def render_view(scene_or_converted, camera: Camera, width: int, height: int, *, 
         converted = to_mitsuba(scene_or_converted, centre=needs_centring(scene_or_converted))
 
     t0 = time.perf_counter()
-    dirs = pixel_directions(camera, width, height)
-    origin = np.asarray(camera.position, np.float64)
-    hits = _primary_hits(converted, origin, dirs)
+    hits, dirs = exact_primary_hits(converted, camera, width, height)
     raster_seconds = time.perf_counter() - t0
 
     m = width * height
     is_light = np.array([g.kind == "light" for g in converted.groups] + [False], bool)[hits.group]
     cls = np.full(m, PIXEL_MISS, np.uint8)
-    facing = np.einsum("ij,ij->i", hits.n, dirs) < 0.0
+    facing = _dot3(hits.n, dirs) < 0.0
     cls[hits.valid] = PIXEL_QUERY
     cls[hits.valid & ~hits.lambertian] = PIXEL_NON_LAMBERTIAN
     cls[hits.valid & ~facing] = PIXEL_BACK_FACE
@@ -576,8 +749,10 @@ def render_view(scene_or_converted, camera: Camera, width: int, height: int, *, 
 
     est = None
     if len(cand):
-        weights, group = selection_weights(emitter_sampling, converted, scene, hits.p[cand])
-        est = estimate_irradiance(converted, hits.p[cand], hits.n[cand], target_rel_error=target_rel_error,
+        # the estimator sees the rows' float32 values, as for the sampled surface queries
+        q_p, q_n = (a[cand].astype(np.float32).astype(np.float64) for a in (hits.p, hits.n))
+        weights, group = selection_weights(emitter_sampling, converted, scene, q_p)
+        est = estimate_irradiance(converted, q_p, q_n, target_rel_error=target_rel_error,
                                   min_spp=min_spp, max_spp=max_spp, seed=seed, emitter_weights=weights,
                                   point_group=group)
     keep_local = np.asarray(est.valid, bool) if est is not None else np.zeros(0, bool)

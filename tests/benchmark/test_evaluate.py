@@ -77,6 +77,31 @@ def test_constant_scores_the_value_computed_from_the_references_directly(tiny_da
                             "description": sub["model"]["description"]}
 
 
+def test_results_carry_bootstrap_intervals_over_the_scenes(tiny_data, tmp_path):
+    """Two scenes (the tiny train split): a resample is scene a, b, or both with probability 1/4, 1/4, 1/2, so the
+    2.5 % and 97.5 % quantiles of 2000 resampled means are the two per-scene values themselves."""
+    report = evaluate("constant", tiny_data, tmp_path / "sub", split="train", constant_value=0.7, images=False)
+    results = json.loads((tmp_path / "sub" / "results.json").read_text())
+    assert validate_results_document(results) == []
+    assert results["bootstrap"] == {"method": "percentile", "resamples": 2000, "seed": 0, "level": 0.95,
+                                    "unit": "scene"}
+    for block in ("metrics", "noise_floors"):
+        per_scene, ci = results[block]["per_scene"], results[block]["ci95"]
+        assert len(per_scene) == 2 and ci.keys() == results[block]["mean"].keys()
+        for name, (lo, hi) in ci.items():
+            values = sorted(min(max(float(s[name]), -100.0), 100.0) for s in per_scene.values())  # dB capped
+            assert [lo, hi] == pytest.approx(values, rel=1e-12), f"{block}/{name}"
+    scores, floors = results["metrics"]["per_scene"], results["noise_floors"]["per_scene"]
+    for sid in scores:
+        assert scores[sid]["relmse_corrected"] == pytest.approx(scores[sid]["relmse"] - floors[sid]["relmse"])
+    assert "relmse_corrected" not in results["noise_floors"]["mean"]
+    assert results["metric_info"]["relmse_corrected"] == {
+        "higher_is_better": False, "unit": "1", "kind": "query",
+        "description": results["metric_info"]["relmse_corrected"]["description"]}
+    lo, hi = results["metrics"]["ci95"]["relmse"]
+    assert f"{results['metrics']['mean']['relmse']:.4g} [{lo:.3g}, {hi:.3g}]" in report.table
+
+
 def test_checkpoint_predictions_match_the_model_and_do_not_depend_on_the_chunk_size(tiny_data, tmp_path):
     from gi_bench.baselines.checkpoint import load_checkpoint
     from gi_bench.dataset.io import read_query_table, read_scene_points
@@ -224,6 +249,17 @@ def test_a_published_split_gets_a_submission_but_no_scores(tiny_data, tmp_path):
         evaluate("oracle", public, tmp_path / "oracle", split="test")
     # the real references then score it
     from gi_bench.benchmark.score import ScoreConfig, score_submission
+    from gi_bench.dataset.manifest import Manifest
+    from gi_bench.files import sha256_file
 
+    # the published copy has the inputs (and so the inputs_sha256) of the original, which the submission names
+    doc = json.loads((tmp_path / "sub" / "submission.json").read_text())
+    assert doc["dataset"]["inputs_sha256"] == Manifest.load(tiny_data / "manifest.json").split_inputs_sha256["test"]
+    assert doc["dataset"]["manifest_sha256"] != sha256_file(tiny_data / "manifest.json")
+    results = score_submission(ScoreConfig(tmp_path / "sub", tiny_data, tmp_path / "r.json", images=False)).results
+    assert results["dataset"]["manifest_sha256"] == sha256_file(tiny_data / "manifest.json")
+    # a submission naming only the published manifest (as before inputs_sha256) is for another dataset
+    del doc["dataset"]["inputs_sha256"]
+    (tmp_path / "sub" / "submission.json").write_text(json.dumps(doc))
     with pytest.raises(UsageError, match="not a valid submission"):  # another dataset's manifest
-        score_submission(ScoreConfig(tmp_path / "sub", tiny_data, tmp_path / "r.json"))
+        score_submission(ScoreConfig(tmp_path / "sub", tiny_data, tmp_path / "r2.json"))

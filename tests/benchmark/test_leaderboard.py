@@ -259,7 +259,7 @@ def test_failure_midway_leaves_no_half_site(tmp_path, three_results, monkeypatch
     def boom(*args, **kwargs):
         raise RuntimeError("disk on fire")
 
-    monkeypatch.setattr(lb, "_tradeoff_html", boom)
+    monkeypatch.setattr(lb, "_tradeoff_view", boom)
     with pytest.raises(RuntimeError):
         lb.build_leaderboard(three_results, out, overwrite=True)
     assert (out / "index.html").read_text() == before
@@ -346,6 +346,249 @@ def test_module_imports_only_stdlib_at_top_level():
             "print(','.join(bad))")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout.strip()
     assert out == ""
+
+
+# --- templates, intervals and significance marks -------------------------------------------------
+
+FROZEN = REPO / "tests" / "benchmark" / "data" / "frozen" / "results.json"
+MANY_SCENES = tuple(f"val_{1000000 + i}" for i in range(6))
+HOSTILE = ("<img src=x onerror=alert(1)>", "</script><script>alert(2)</script>")
+
+
+def write_scored(folder: Path, name: str, relmse, *, version: str = "1", description: str | None = None,
+                 intervals: bool = True) -> Path:
+    """A results.json shaped like the frozen one (written by gi-bench score) over the scenes of `relmse`
+    ({scene: value}, or a list over MANY_SCENES): relMSE as given, PSNR log1p = 30 - 20 relMSE, noise floors, and,
+    with `intervals`, the `ci95` blocks and `bootstrap` block of gi-bench score (made by gi_bench.metrics.intervals)."""
+    from gi_bench.metrics.intervals import bootstrap_ci, bootstrap_settings
+
+    doc = json.loads(FROZEN.read_text(encoding="utf-8"))
+    if not isinstance(relmse, dict):
+        relmse = dict(zip(MANY_SCENES, relmse, strict=True))
+    per_scene = {sid: {"relmse": float(v), "psnr_log1p": 30.0 - 20.0 * float(v)} for sid, v in relmse.items()}
+    floors = {sid: {"relmse": 0.001 * (1 + k % 2), "psnr_log1p": 60.0 + k} for k, sid in enumerate(relmse)}
+    metrics = ("relmse", "psnr_log1p")
+    doc["model"] = {"name": name, "version": version, "parameters": 0}
+    if description is not None:
+        doc["model"]["description"] = description
+    doc["dataset"]["scenes"] = len(per_scene)
+    doc["metric_info"] = {m: doc["metric_info"][m] for m in metrics}
+    for block, values in (("metrics", per_scene), ("noise_floors", floors)):
+        doc[block] = {"per_scene": values,
+                      "mean": {m: float(np.mean([v[m] for v in values.values()])) for m in metrics}}
+        if intervals:
+            doc[block]["ci95"] = {m: list(bootstrap_ci([v[m] for v in values.values()], metric=m)) for m in metrics}
+    doc["submission"]["timings"]["scenes"] = {}
+    if intervals:
+        doc["bootstrap"] = bootstrap_settings()
+    assert validate_results_document(doc) == [], validate_results_document(doc)
+    folder.mkdir(parents=True, exist_ok=True)
+    path = folder / "results.json"
+    path.write_text(json.dumps(doc, indent=1), encoding="utf-8")
+    return path
+
+
+@pytest.fixture()
+def compared(tmp_path) -> list[Path]:
+    """Six scenes: lte clearly better than the constant on every scene; twin-a and twin-b nearly equal (their per-scene
+    differences change sign, mean ~0); a hostile name; two constant entries (the 1.0 one is the better)."""
+    base = np.array([0.20, 0.35, 0.25, 0.40, 0.30, 0.22])
+    wiggle = np.array([0.004, -0.005, 0.003, -0.004, 0.005, -0.002])
+    tmp_path = tmp_path / "compared"
+    return [
+        write_scored(tmp_path / "lte", "lte", list(base * 0.2)),
+        write_scored(tmp_path / "twin-a", "twin-a", list(base * 0.6)),
+        write_scored(tmp_path / "twin-b", "twin-b", list(base * 0.6 + wiggle)),
+        write_scored(tmp_path / "hostile", HOSTILE[0] + HOSTILE[1], list(base * 0.8)),
+        write_scored(tmp_path / "constant", "constant", list(base + 0.5), version="1",
+                     description="built-in anchor: irradiance 1 W/m^2 in every channel at every query"),
+        write_scored(tmp_path / "constant-dim", "constant", list(base + 0.9), version="0.5",
+                     description="built-in anchor: irradiance 0.5 W/m^2 in every channel at every query"),
+    ]
+
+
+def _cell(page: str, slug: str, metric: str) -> str:
+    """The HTML of one metric cell of the ranking table."""
+    row = page.split(f'<tr data-slug="{slug}"', 1)[1].split("</tr>", 1)[0]
+    return row.split(f'data-key="metric:{metric}">', 1)[1].split("</td>", 1)[0]
+
+
+def test_templates_autoescape_and_refuse_undefined_names():
+    env = lb._environment()
+    assert env.autoescape is True
+    with pytest.raises(Exception, match="'nope' is undefined"):
+        env.from_string("{{ nope }}").render()
+    assert env.from_string("{{ name }}").render(name=HOSTILE[0]) == "&lt;img src=x onerror=alert(1)&gt;"
+    # every template ships as package data (pyproject's globs cover the site folder)
+    import tomllib
+    from fnmatch import fnmatch
+
+    globs = tomllib.loads((REPO / "pyproject.toml").read_text())["tool"]["setuptools"]["package-data"]["gi_bench"]
+    site = REPO / "gi_bench" / "benchmark" / "site"
+    shipped = [p for p in site.rglob("*") if p.is_file() and "__pycache__" not in p.parts]
+    assert any(p.suffix == ".j2" for p in shipped) and (site / "templates" / lb.PAGE_TEMPLATE).is_file()
+    for p in shipped:
+        rel = p.relative_to(REPO / "gi_bench").as_posix()
+        assert any(fnmatch(rel, g) and rel.count("/") == g.count("/") for g in globs), f"{rel} is not package data"
+
+
+def test_hostile_method_name_stays_text(tmp_path, compared):
+    from html.parser import HTMLParser
+
+    report = lb.build_leaderboard(compared, tmp_path / "site")
+    page = report.index.read_text(encoding="utf-8")
+    name = HOSTILE[0] + HOSTILE[1]
+    assert name in report.methods
+    assert HOSTILE[0] not in page and "</script><script>alert" not in page
+    assert "&lt;img src=x onerror=alert(1)&gt;&lt;/script&gt;&lt;script&gt;alert(2)&lt;/script&gt;" in page
+    assert any(m["label"] == name for m in lb.read_embedded_data(page)["methods"])
+
+    class Tags(HTMLParser):
+        def __init__(self):
+            super().__init__()
+            self.tags, self.texts = [], []
+
+        def handle_starttag(self, tag, attrs):
+            self.tags.append((tag, dict(attrs)))
+
+        def handle_data(self, data):
+            self.texts.append(data)
+
+    parsed = Tags()
+    parsed.feed(page)
+    assert [t for t, _ in parsed.tags].count("script") == 2  # the data block and the sorting script
+    assert not [a for t, a in parsed.tags if t == "img" and a.get("src") == "x"]
+    assert not [a for _, a in parsed.tags if "onerror" in a]
+    assert sum(name in t for t in parsed.texts) >= 3  # table, drill-down rows and method card, as text
+
+
+def test_intervals_shown_when_the_results_have_them(tmp_path, compared):
+    report = lb.build_leaderboard(compared[:2], tmp_path / "site")
+    page = report.index.read_text(encoding="utf-8")
+    doc = json.loads(compared[0].read_text())
+    lo, hi = doc["metrics"]["ci95"]["relmse"]
+    cell = _cell(page, "lte", "relmse")
+    assert f'<span class="ci" title="95 % interval of the mean over 6 scenes (bootstrap): [{lb.fmt_value(lo)}, ' \
+           f'{lb.fmt_value(hi)}]">[{lb.fmt_value(lo)}, {lb.fmt_value(hi)}]</span>' in cell
+    assert lo < doc["metrics"]["mean"]["relmse"] < hi
+    flo, fhi = doc["noise_floors"]["ci95"]["relmse"]
+    assert f"noise floor {lb.fmt_value(doc['noise_floors']['mean']['relmse'])}, 95 % interval " \
+           f"[{lb.fmt_value(flo)}, {lb.fmt_value(fhi)}]" in cell
+    assert 'id="legend-intervals"' in page and "percentile bootstrap over scenes, 2000 resamples, seed 0" in page
+    data = lb.read_embedded_data(page)
+    assert data["methods"][0]["ci95"] == doc["metrics"]["ci95"] and data["bootstrap"] == doc["bootstrap"]
+
+
+def test_results_without_intervals_render_without_them(tmp_path, compared):
+    old = write_scored(tmp_path / "old", "old", [0.3, 0.2, 0.4, 0.3, 0.2, 0.3], intervals=False)
+    frozen = lb.build_leaderboard([FROZEN], tmp_path / "frozen-site").index.read_text()
+    mixed = lb.build_leaderboard([compared[0], old], tmp_path / "site").index.read_text()
+    for page in (frozen, lb.build_leaderboard([old], tmp_path / "old-site").index.read_text()):
+        assert 'class="ci"' not in page and 'id="legend-intervals"' not in page
+    assert 'class="ci"' in _cell(mixed, "lte", "relmse") and 'class="ci"' not in _cell(mixed, "old", "relmse")
+    assert "ci95" not in lb.read_embedded_data(mixed)["methods"][1] or \
+        lb.read_embedded_data(mixed)["methods"][1]["ci95"] == {}
+
+
+def test_significance_marks(tmp_path, compared):
+    from gi_bench.metrics.intervals import paired_difference
+
+    report = lb.build_leaderboard(compared, tmp_path / "site")
+    page = report.index.read_text(encoding="utf-8")
+    data = lb.read_embedded_data(page)
+    order = [m["slug"] for m in data["methods"]]
+    assert order[:3] == ["lte", "twin-a", "twin-b"] and order[-2:] == ["constant-1", "constant-0-5"]
+    by_slug = {m["slug"]: m for m in data["methods"]}
+    assert by_slug["constant-1"]["is_constant"] and not by_slug["lte"]["is_constant"]
+
+    # lte is better than the best constant (the 1.0 one) on every scene: ▲C, with the paired difference in its title
+    cmp = by_slug["lte"]["vs_best_constant"]["relmse"]
+    expected = paired_difference({s: v["relmse"] for s, v in by_slug["lte"]["per_scene"].items()},
+                                 {s: v["relmse"] for s, v in by_slug["constant-1"]["per_scene"].items()},
+                                 metric="relmse")
+    assert cmp["against"] == "constant (1)" and cmp["better"] is True and cmp["scenes"] == 6
+    assert cmp["mean_diff"] == pytest.approx(expected["mean_diff"]) and cmp["ci95"] == expected["ci95"]
+    lo, hi = cmp["ci95"]
+    title = (f"significantly better than constant (1) (the best constant entry): mean difference "
+             f"{lb._fmt_diff(cmp['mean_diff'])} [{lb._fmt_diff(lo)}, {lb._fmt_diff(hi)}] over 6 scenes")
+    cell = _cell(page, "lte", "relmse")
+    mark = f'<span class="mark better vs-constant" role="img" title="{title}" aria-label="{title}">▲<sub>C</sub>'
+    assert mark in cell
+    assert 'class="mark better vs-constant"' in _cell(page, "lte", "psnr_log1p")  # higher is better there: still ▲
+    # the worse constant is worse than the best one; the best constant gets no constant mark
+    assert 'class="mark worse vs-constant"' in _cell(page, "constant-0-5", "relmse")
+    assert "vs-constant" not in _cell(page, "constant-1", "relmse")
+    assert by_slug["constant-1"]["vs_best_constant"] == {}
+
+    # twin-b against twin-a directly above it: nearly equal, no mark; twin-a is significantly worse than lte above it
+    assert by_slug["twin-b"]["vs_above"]["relmse"]["significant"] is False
+    assert "vs-above" not in _cell(page, "twin-b", "relmse") and "vs-above" not in _cell(page, "twin-b", "psnr_log1p")
+    assert 'class="mark worse vs-above"' in _cell(page, "twin-a", "relmse")
+    assert "vs-above" not in _cell(page, "lte", "relmse")  # the first has nothing above it
+    assert 'id="legend-marks"' in page and "default ranking (by relMSE" in page
+
+
+def test_best_constant_is_chosen_per_metric_and_marks_need_two_common_scenes(tmp_path):
+    scenes = MANY_SCENES
+    # constant A is better on relMSE, constant B on PSNR log1p (B's PSNR is raised by a different relation)
+    a = write_scored(tmp_path / "a", "constant", [0.5] * 6, version="a",
+                     description="built-in anchor: irradiance 1 W/m^2 in every channel at every query")
+    b_path = write_scored(tmp_path / "b", "constant-default", [0.6] * 6, version="b",
+                          description="gi-bench checkpoint constant.pt (model 'constant')")
+    b = json.loads(b_path.read_text())
+    for sid in scenes:
+        b["metrics"]["per_scene"][sid]["psnr_log1p"] = 40.0
+    b["metrics"]["mean"]["psnr_log1p"] = 40.0
+    b_path.write_text(json.dumps(b))
+    lonely = write_scored(tmp_path / "lonely", "lonely", {scenes[0]: 0.01, "val_2000000": 0.02})
+    model = write_scored(tmp_path / "m", "model", [0.1, 0.12, 0.09, 0.11, 0.1, 0.13])
+    data = lb.read_embedded_data(lb.build_leaderboard([a, b_path, lonely, model], tmp_path / "site")
+                                 .index.read_text())
+    by_label = {m["label"]: m for m in data["methods"]}
+    assert by_label["constant-default"]["is_constant"] and by_label["constant"]["is_constant"]
+    vs = by_label["model"]["vs_best_constant"]
+    assert vs["relmse"]["against"] == "constant" and vs["psnr_log1p"]["against"] == "constant-default"
+    assert vs["psnr_log1p"]["better"] is False  # 40 dB beats the model's ~28 dB on every scene
+    assert by_label["lonely"]["vs_best_constant"] == {"relmse": None, "psnr_log1p": None}  # one common scene
+
+
+def test_constant_baseline_is_recognised_as_evaluate_names_it():
+    from gi_bench.baselines.constant import MODEL_NAME
+    from gi_bench.benchmark.evaluate import _ConstantRunner
+
+    assert lb.CONSTANT_MODEL_NAME == MODEL_NAME
+    block = _ConstantRunner(0.5).model_block()
+    assert lb.is_constant_baseline(block)
+    assert lb.is_constant_baseline({**block, "name": "my anchor"})  # renamed with evaluate --name
+    assert lb.is_constant_baseline({"name": "x", "version": "1", "description": "gi-bench checkpoint c.pt "
+                                                                                  "(model 'constant')"})
+    assert not lb.is_constant_baseline({"name": "lte", "version": "1", "description": "the constant-time lte"})
+    assert not lb.is_constant_baseline("constant")
+
+
+def test_dataset_identity_prefers_inputs_sha256():
+    new = [{"dataset": {"manifest_sha256": m, "inputs_sha256": "f" * 64}} for m in (MANIFEST_A, MANIFEST_B)]
+    old = {"dataset": {"manifest_sha256": MANIFEST_A}}
+    assert lb.dataset_identity_field(new) == "inputs_sha256"  # one dataset generated on two machines
+    assert lb.dataset_identity_field([*new, old]) == "manifest_sha256"  # an older file: compare manifests
+    assert lb.dataset_identity_field([old]) == "manifest_sha256"
+
+
+def test_results_group_by_inputs_sha256(tmp_path):
+    """Two results of one dataset generated on two machines (same inputs, different manifests) make one page; other
+    inputs are refused."""
+    paths = []
+    for name, manifest, inputs in (("a", MANIFEST_A, "e" * 64), ("b", MANIFEST_B, "e" * 64),
+                                   ("c", MANIFEST_A, "f" * 64)):
+        path = write_results(tmp_path / name, name, relmse=0.1, psnr=20.0, ssim=0.5, images=False, manifest=manifest)
+        doc = json.loads(path.read_text())
+        doc["dataset"]["inputs_sha256"] = inputs
+        path.write_text(json.dumps(doc))
+        paths.append(path)
+    page = lb.build_leaderboard(paths[:2], tmp_path / "site").index.read_text()
+    assert '<dt>Inputs</dt><dd title="' + "e" * 64 + '">' in page
+    with pytest.raises(UsageError, match=r"different datasets or splits: .*\(inputs ffffffffffff…, split val\)"):
+        lb.build_leaderboard([paths[0], paths[2]], tmp_path / "site2")
 
 
 # --- real headless Chromium ----------------------------------------------------------------------
@@ -523,7 +766,7 @@ def browser(tmp_path):
 _ROW_LABELS = "[...document.querySelectorAll('#leaderboard tbody tr')].map(r => r.querySelector('th a').textContent)"
 
 
-def test_page_in_headless_chromium(tmp_path, three_results, browser):
+def test_page_in_headless_chromium(tmp_path, three_results, compared, browser):
     tradeoff, scaling = write_plot_folders(tmp_path)
     report = lb.build_leaderboard(three_results, tmp_path / "site", tradeoff=tradeoff, scaling=scaling)
     browser.navigate(report.index.resolve().as_uri())
@@ -575,6 +818,45 @@ def test_page_in_headless_chromium(tmp_path, three_results, browser):
     with Image.open(path) as im:
         assert im.width >= 1000 and im.height > 900  # the full page, beyond the viewport
         assert np.unique(np.asarray(im.convert("L").resize((64, 64)))).size > 8  # not a blank page
+
+    # a second page: intervals, significance marks and a hostile method name
+    page = lb.build_leaderboard(compared, tmp_path / "compared-site").index
+    browser.navigate(page.resolve().as_uri())
+    assert browser.evaluate("document.documentElement.getAttribute('data-ready')") == "1"
+    assert browser.problems() == []
+    assert not [e for e in browser.events if e.get("method") == "Page.javascriptDialogOpening"]  # no alert() ran
+    hostile = HOSTILE[0] + HOSTILE[1]
+    assert browser.evaluate("document.scripts.length") == 2
+    assert browser.evaluate("document.querySelectorAll('img, [onerror]').length") == 0
+    assert hostile in browser.evaluate(_ROW_LABELS)
+    assert browser.evaluate("document.querySelector('#method-' + CSS.escape("
+                            f"{json.dumps(lb.read_embedded_data(page.read_text())['methods'][3]['slug'])}"
+                            ") + ' h3').textContent") == hostile
+    lte = "#leaderboard tr[data-slug='lte'] td[data-key='metric:relmse']"
+    mark = browser.evaluate(f"(() => {{ const m = document.querySelector(\"{lte} .mark.vs-constant\"); "
+                            "return [m.textContent, m.title, m.getAttribute('aria-label'), "
+                            "m.getAttribute('role')]; })()")
+    assert mark[0] == "▲C" and mark[1] == mark[2] and mark[3] == "img"
+    assert mark[1].startswith("significantly better than constant (1) (the best constant entry): mean difference -")
+    assert mark[1].endswith("over 6 scenes")
+    ci = browser.evaluate(f"(() => {{ const c = document.querySelector(\"{lte} .ci\"); "
+                          "return [c.textContent, c.getBoundingClientRect().height > 0]; })()")
+    assert ci[0].startswith("[") and ci[1]
+    assert browser.evaluate("document.querySelectorAll(\"tr[data-slug='twin-b'] .mark.vs-above\").length") == 0
+    above = "#leaderboard tr[data-slug='twin-a'] td[data-key='metric:relmse'] .mark.vs-above"
+    assert browser.evaluate(f"document.querySelector(\"{above}\").textContent") == "▼A"
+    opacity = f"getComputedStyle(document.querySelector(\"{above}\")).opacity"
+    default_order = "document.getElementById('leaderboard').getAttribute('data-default-order')"
+    ranked = browser.evaluate(_ROW_LABELS)
+    assert browser.evaluate(default_order) == "1" and browser.evaluate(opacity) == "1"
+    relmse = "#leaderboard thead th[data-key='metric:relmse']"
+    browser.click(relmse)  # was ascending (the default): now reversed; the "above" marks are greyed
+    assert browser.evaluate(_ROW_LABELS) == ranked[::-1]
+    assert browser.evaluate(default_order) == "0" and float(browser.evaluate(opacity)) < 0.5
+    browser.click(relmse)
+    assert browser.evaluate(_ROW_LABELS) == ranked
+    assert browser.evaluate(default_order) == "1" and browser.evaluate(opacity) == "1"
+    assert browser.problems() == []
 
 
 def test_browser_reports_a_broken_page(tmp_path, browser):

@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 from helpers.cli import gi as run_gi
 
-from gi_bench.benchmark.score import ScoreConfig, score_submission, value_of
+from gi_bench.benchmark.score import ScoreConfig, results_table, score_submission, value_of
 from gi_bench.benchmark.submission import validate_results_document, write_predictions
 from gi_bench.errors import UsageError
 
@@ -28,6 +28,8 @@ def _numbers(block: dict, prefix: str = "") -> dict[str, float]:
     for k, v in block.items():
         if isinstance(v, dict):
             out.update(_numbers(v, f"{prefix}{k}/"))
+        elif isinstance(v, list):
+            out.update(_numbers(dict(enumerate(v)), f"{prefix}{k}/"))
         else:
             out[f"{prefix}{k}"] = value_of(v)
     return out
@@ -40,11 +42,21 @@ def test_the_frozen_submission_rescores_to_its_recorded_results(tmp_path):
                                           images=False))
     for block in ("metrics", "noise_floors"):
         want, got = _numbers(recorded[block]), _numbers(report.results[block])
-        assert want.keys() == got.keys(), block
+        # recorded before the intervals and relmse_corrected existed: those are the only new keys
+        added = {k for k in got if k.startswith("ci95/") or (block == "metrics" and "relmse_corrected" in k)}
+        assert want.keys() == got.keys() - added, block
         assert len(want) >= 16
         for key, value in want.items():
             assert math.isfinite(value), key
             assert got[key] == pytest.approx(value, rel=1e-6, abs=1e-9), f"{block}/{key}"
+        # one scene: no interval (null bounds), for every metric of the block
+        assert report.results[block]["ci95"] == {m: [None, None] for m in report.results[block]["mean"]}
+    # the new relmse_corrected follows from the recorded numbers: relMSE minus its closed-form floor
+    for sid, scores in recorded["metrics"]["per_scene"].items():
+        want = scores["relmse"] - recorded["noise_floors"]["per_scene"][sid]["relmse"]
+        assert report.results["metrics"]["per_scene"][sid]["relmse_corrected"] == pytest.approx(want, rel=1e-6)
+    assert report.results["bootstrap"] == {"method": "percentile", "resamples": 2000, "seed": 0, "level": 0.95,
+                                           "unit": "scene"}
     assert report.results["model"] == recorded["model"]
 
 
@@ -151,3 +163,17 @@ def test_regression_a_killed_scorings_scratch_images_are_removed_by_the_next_sco
     (dead / "x.png").write_bytes(b"partial")
     score_submission(ScoreConfig(FROZEN / "submission", FROZEN / "dataset", out))
     assert not dead.exists()
+
+
+def test_the_table_shows_each_mean_with_its_interval_and_floor():
+    doc = json.loads((FROZEN / "results.json").read_text())  # recorded before intervals: printed without them
+    old = results_table([doc])
+    assert "0.04372 (0.01249)" in old and "[" not in old.splitlines()[2]
+    doc["metrics"]["ci95"] = {"relmse": [0.03141, 0.05812], "smape": [None, None]}
+    doc["metrics"]["mean"]["relmse_corrected"] = 0.03123
+    doc["metrics"]["ci95"]["relmse_corrected"] = [0.0201, 0.0433]
+    row = results_table([doc]).splitlines()[2]
+    assert "0.04372 [0.0314, 0.0581] (0.01249)" in row  # mean [95 % interval] (noise floor)
+    assert "0.03123 [0.0201, 0.0433]" in row and "0.03123 [0.0201, 0.0433] (" not in row  # no floor: corrected
+    assert "0.1939 (0.08661)" in row  # null bounds (fewer than 2 scenes): no interval
+    assert "bootstrap over scenes" in results_table([doc]).splitlines()[-1]

@@ -426,6 +426,25 @@ def test_results_schema_accepts_infinite_psnr_and_refuses_nan_like_values():
     assert len(validate_results_document(doc)) == 2
 
 
+def test_results_schema_allows_intervals_and_the_bootstrap_block_but_checks_them():
+    doc = {"schema_version": "1.0", "kind": "gi-bench-results", "gi_bench_version": "0.1.0",
+           "created_utc": "2026-01-02T03:04:05Z", "submission_sha256": "1" * 64,
+           "dataset": {"format_version": "1.1", "manifest_sha256": "2" * 64, "split": "val", "scenes": 2},
+           "model": {"name": "m", "version": "1"},
+           "metrics": {"per_scene": {}, "mean": {"relmse": 0.1, "relmse_corrected": 0.09},
+                       "ci95": {"relmse": [0.05, 0.2], "relmse_corrected": [None, None]}},
+           "noise_floors": {"per_scene": {}, "mean": {"relmse": 1e-4}},  # no ci95: older files stay valid
+           "bootstrap": {"method": "percentile", "resamples": 2000, "seed": 0, "level": 0.95, "unit": "scene"}}
+    assert validate_results_document(doc) == []
+    doc["metrics"]["ci95"]["relmse"] = [0.05, 0.1, 0.2]
+    doc["metrics"]["ci95"]["relmse_corrected"] = ["inf", 1.0]
+    doc["bootstrap"]["method"] = "bca"
+    doc["bootstrap"]["level"] = 95
+    assert len(validate_results_document(doc)) == 4
+    del doc["bootstrap"]["seed"]
+    assert any("seed" in p.message for p in validate_results_document(doc))
+
+
 def test_problem_codes_are_a_fixed_set():
     with pytest.raises(ValueError, match="unknown problem code"):
         Problem("oops", "x")

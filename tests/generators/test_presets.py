@@ -8,10 +8,10 @@ from gi_bench.generators.presets import PRESETS, SPLITS, UnknownPresetError, get
 
 
 def test_registry_and_hint():
-    assert set(PRESETS) == {"tiny", "small", "paper", "mega"}
+    assert set(PRESETS) == {"tiny", "small", "v1", "paper", "mega"}
     with pytest.raises(UnknownPresetError, match="did you mean 'small'"):
         get_preset("smal")
-    with pytest.raises(UnknownPresetError, match="choose one of: tiny, small, paper, mega"):
+    with pytest.raises(UnknownPresetError, match="choose one of: tiny, small, v1, paper, mega"):
         get_preset("zzzz")
 
 
@@ -82,18 +82,20 @@ def test_split_settings_override_one_split_and_refuse_unknown_names():
         tiny.settings("dev")
 
 
-@pytest.mark.parametrize("name", ["small", "paper", "mega"])
+@pytest.mark.parametrize("name", ["small", "paper", "mega", "v1"])
 def test_built_in_budgets_cheap_train_references_precise_evaluation(name):
     """Train: 12 % target, at most 256 spp, no views; val/test: the preset's precise target and views,
     fewer surface queries (docs/scenes.md, "Reference budgets per split")."""
     p = get_preset(name)
     train, val, test = (p.settings(s) for s in SPLITS)
-    assert (train.target_rel_error, train.max_spp, train.views) == (0.12, 256, 0)
-    assert train.query_points == p.query_points
+    assert (train.target_rel_error, train.views) == (0.12, 0)
+    assert train.max_spp == (128 if name == "v1" else 256)
+    assert train.query_points == (8_192 if name == "v1" else p.query_points)
     assert val == test
     assert (val.target_rel_error, val.max_spp, val.views) == (p.reference_target_rel_error, p.reference_max_spp,
                                                               p.views)
-    assert val.target_rel_error <= 0.03 and val.views > 0 and val.query_points < p.query_points
+    assert val.target_rel_error <= 0.05 and val.views > 0
+    assert val.query_points < p.query_points or name == "v1"
     assert get_preset("paper").settings("test").query_points == 131_072
 
 
@@ -101,3 +103,39 @@ def test_tiny_keeps_one_setting_for_every_split():
     """The CI/demo preset is already cheap: its splits share the preset's values."""
     tiny = get_preset("tiny")
     assert tiny.split_settings == {} and tiny.settings("train") == tiny.settings("test")
+
+
+def test_v1_fixes_its_splits_and_their_settings():
+    """The v1 benchmark: 2,000 / 32 / 64 scenes, 20,000 scene points, 1-3 rooms with daylight; val/test at a 5 %
+    target with 2 views; its splits can be made one at a time (`split_scene_indices`), the same scenes a full
+    run makes."""
+    v1 = get_preset("v1")
+    assert v1.split_counts(v1.num_scenes) == {"train": 2_000, "val": 32, "test": 64}
+    assert v1.scene_points == 20_000 and (v1.min_rooms, v1.max_rooms) == (1, 3) and v1.exterior_emitter
+    test = v1.settings("test")
+    assert test.target_rel_error <= 0.05 and test.views == 2 and test.query_points >= 16_384
+    full = v1.scene_indices(v1.num_scenes)
+    for split in SPLITS:
+        assert v1.split_scene_indices(split) == [(s, i) for s, i in full if s == split]
+    assert v1.split_scene_indices("test", 3) == full[2_032:2_035]
+    with pytest.raises(ValueError, match="fixes its test split at 64 scenes, asked for 65"):
+        v1.split_scene_indices("test", 65)
+    with pytest.raises(ValueError, match="unknown split"):
+        v1.split_scene_indices("dev")
+    # a smaller dataset keeps the proportions, with at least one val and test scene
+    assert v1.split_counts(100) == {"train": 96, "val": 1, "test": 3}
+    assert v1.split_counts(1048) == {"train": 1_000, "val": 16, "test": 32}
+    # without fixed sizes a split is bounded by its index range only
+    small = get_preset("small")
+    assert small.split_scene_indices("val", 50)[-1] == ("val", 1_000_049)
+    with pytest.raises(ValueError, match="holds at most"):
+        small.split_scene_indices("val", 100_001)
+
+
+def test_split_sizes_must_cover_every_split_and_sum_to_num_scenes():
+    import dataclasses
+
+    with pytest.raises(ValueError, match="split_sizes must give every split"):
+        dataclasses.replace(get_preset("v1"), num_scenes=10)
+    with pytest.raises(ValueError, match="split_sizes must give every split"):
+        dataclasses.replace(get_preset("tiny"), split_sizes={"train": 4})

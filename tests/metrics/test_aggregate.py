@@ -5,9 +5,15 @@ import math
 import numpy as np
 import pytest
 
-from gi_bench.metrics.aggregate import PSNR_CAP_DB, aggregate_queries, aggregate_views, mean_over_scenes
+from gi_bench.metrics.aggregate import (
+    AGGREGATED_QUERY_METRICS,
+    PSNR_CAP_DB,
+    aggregate_queries,
+    aggregate_views,
+    mean_over_scenes,
+)
 from gi_bench.metrics.image import IMAGE_METRICS, score_view
-from gi_bench.metrics.noise import relmse_floor
+from gi_bench.metrics.noise import relmse_corrected, relmse_floor
 from gi_bench.metrics.query import QUERY_METRICS, MetricInputError, score_queries
 
 
@@ -23,9 +29,13 @@ def test_mean_is_over_scenes_not_pooled_over_queries():
     scenes = {"big_dark": _scene(0, 400, 0.1, noise=0.05), "small_bright": _scene(1, 20, 10.0, noise=0.6)}
     out = aggregate_queries(scenes, seed=0, draws=4)
     assert out["n_scenes"] == 2
-    for scene_id, (pred, gt, _) in scenes.items():
-        assert out["per_scene"][scene_id] == score_queries(pred, gt)
+    for scene_id, (pred, gt, sigma) in scenes.items():
+        assert out["per_scene"][scene_id] == {**score_queries(pred, gt),
+                                              "relmse_corrected": relmse_corrected(pred, gt, sigma)}
+        assert list(out["per_scene"][scene_id]) == list(AGGREGATED_QUERY_METRICS)  # corrected beside relmse
     pooled = score_queries(*(np.concatenate([s[i] for s in scenes.values()]) for i in (0, 1)))
+    corrected = [out["per_scene"][s]["relmse_corrected"] for s in scenes]
+    assert out["mean"]["relmse_corrected"] == pytest.approx(np.mean(corrected), rel=1e-12)
     for name in QUERY_METRICS:
         per = [out["per_scene"][s][name] for s in scenes]
         assert out["mean"][name] == pytest.approx(np.mean(per), rel=1e-12)

@@ -28,6 +28,7 @@ from gi_bench.dataset.layout import LOCK_NAME, SCENE_FILES, DatasetLayout
 from gi_bench.dataset.manifest import Manifest, RunLog, SceneMeta
 from gi_bench.files import DirectoryLock
 from gi_bench.generators.presets import get_preset
+from gi_bench.machine import cpu_name
 
 REF_SCENES = 6  # tiny: train 0..3, val 1000000, test 1100000
 
@@ -81,6 +82,10 @@ def test_reference_layout_and_manifest(reference, ref_hashes):
         data = json.loads(text)
         assert not run_keys & _all_keys(data), path
         assert "seconds" not in _all_keys(data) and "threads" not in _all_keys(data), path
+        # nor the host's CPU: the renderer is named by its device kind only (issue 14: one benchmark everywhere)
+        assert cpu_name() not in text and "libllvm" not in text, path
+        renderer = data.get("renderer") or (data.get("references") or {}).get("renderer")
+        assert path.name == "manifest.json" or renderer["device"] in ("cpu", "cuda"), path
         if path.name != "meta.json" and path.name != "manifest.json":
             continue  # view JSON keeps its own (readable) key order
         assert text == json.dumps(data, sort_keys=True, indent=2) + "\n"
@@ -92,6 +97,9 @@ def test_reference_layout_and_manifest(reference, ref_hashes):
         assert [v["view_id"] for v in s.views] == manifest.views[sid] == ["view_00"]
         assert all(v["path_traced_s"] > 0 and v["pt_spp"] == 16 and v["ground_truth_s"] > 0 for v in s.views)
         assert s.started_utc <= s.finished_utc and s.worker.rsplit(":", 1)[1].isdigit()  # ISO strings sort
+        assert s.renderer["device"] == f"cpu: {cpu_name()}" or s.renderer["device"].startswith("cuda")
+    assert manifest.inputs_sha256 is not None and json.loads((reference / "manifest.json").read_text())[
+        "inputs_sha256"] == manifest.inputs_sha256
 
 
 def test_scene_meta_and_point_files(reference):

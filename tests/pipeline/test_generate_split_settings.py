@@ -104,3 +104,46 @@ def test_train_works_unchanged_on_a_cheap_train_split(tmp_path):
         assert t.returncode == 0, t.stderr
         rows = (out.parent / "log.csv").read_text().strip().splitlines()
         assert rows[-1].split(",")[0] == "2" and rows[-1].split(",")[4] != ""  # step 2 with a val loss
+
+
+def test_one_split_is_byte_identical_to_the_same_scenes_of_a_full_run(tiny_data, tmp_path):
+    """`generate --split test` makes the test split alone: the same scene folders, file for file, as the full
+    dataset's; `--num-scenes` then counts that split's scenes; a bad split or too many scenes of a preset that
+    fixes its split sizes is a one-line usage error that writes nothing."""
+    from gi_bench.dataset.manifest import Manifest
+    from tests.helpers.cli import gi
+
+    out = tmp_path / "test-only"
+    r = gi("generate", "--out", out, "--preset", "tiny", "--split", "test")
+    assert r.returncode == 0, r.stderr
+    manifest = Manifest.load(out / "manifest.json")
+    assert manifest.scene_ids() == ["test_1100000"]
+    full = Manifest.load(tiny_data / "manifest.json")
+    mine, theirs = (json.loads(m.to_json()) for m in (manifest, full))
+    assert mine["files"] == {k: v for k, v in theirs["files"].items() if k.startswith("scenes/test_1100000/")}
+    assert mine["splits"]["test"] == theirs["splits"]["test"] and not mine["splits"].get("train")
+    folder, reference = out / "scenes" / "test_1100000", tiny_data / "scenes" / "test_1100000"
+    names = sorted(p.relative_to(reference).as_posix() for p in reference.rglob("*") if p.is_file())
+    assert names == sorted(p.relative_to(folder).as_posix() for p in folder.rglob("*") if p.is_file())
+    for name in names:
+        assert (folder / name).read_bytes() == (reference / name).read_bytes(), name
+    # the split's identity is the same in both, so a submission made on the full dataset's test split is one for
+    # the test-only dataset too (the whole datasets' inputs_sha256 and scene counts differ)
+    assert manifest.split_inputs_sha256 == {"test": full.split_inputs_sha256["test"]}
+    assert manifest.inputs_sha256 != full.inputs_sha256
+    sub = tmp_path / "sub"
+    e = gi("evaluate", "constant", "--data", tiny_data, "--split", "test", "--out", sub, "--no-score")
+    assert e.returncode == 0, e.stderr
+    named = json.loads((sub / "submission.json").read_text())["dataset"]
+    assert named["inputs_sha256"] == full.split_inputs_sha256["test"] and named["num_scenes"] == 4
+    v = gi("validate", sub, "--data", out)
+    assert v.returncode == 0, v.stdout + v.stderr
+
+    for args, needle in ((["--split", "dev"], "unknown split 'dev'; pass --split with one of train, val, test"),
+                         (["--preset", "v1", "--split", "test", "--num-scenes", "65"],
+                          "fixes its test split at 64 scenes, asked for 65")):
+        bad = gi("generate", "--out", tmp_path / "bad", "--no-references", *args)
+        assert bad.returncode == 2 and "Traceback" not in bad.stderr, bad.stderr
+        lines = bad.stderr.strip().splitlines()
+        assert len(lines) == 1 and needle in lines[0], lines
+        assert not (tmp_path / "bad").exists()

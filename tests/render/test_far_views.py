@@ -28,6 +28,14 @@ def _outliers(a, b) -> float:
     return float((z > 4).mean())
 
 
+def _mean_z(a, b) -> float:
+    """Mean over the common query pixels of (b − a) / σ: a bias of b, in units of the noise."""
+    both = (a.pixel_class == 1) & (b.pixel_class == 1)
+    ea, eb = a.layers["irradiance"][both].astype(np.float64), b.layers["irradiance"][both].astype(np.float64)
+    sa, sb = a.layers["stderr"][both].astype(np.float64), b.layers["stderr"][both].astype(np.float64)
+    return float(((eb - ea) / np.sqrt(sa ** 2 + sb ** 2 + 1e-30)).mean())
+
+
 def test_regression_a_far_scenes_view_agrees_with_the_same_scene_at_the_origin(tmp_path):
     from gi_bench.render.mitsuba_scene import needs_centring, to_mitsuba
     from gi_bench.usd import read_usd
@@ -42,6 +50,7 @@ def test_regression_a_far_scenes_view_agrees_with_the_same_scene_at_the_origin(t
     kept_a, kept_b = int((a.pixel_class == 1).sum()), int((b.pixel_class == 1).sum())
     assert kept_a > 600 and abs(kept_a - kept_b) < 10
     np.testing.assert_allclose(b.queries[:, :3], a.queries[:, :3] + OFFSET, atol=2e-3)  # world positions, float32
-    assert _outliers(a, b) < 0.02
+    assert _outliers(a, b) < 0.02 and abs(_mean_z(a, b)) < 0.15  # 768 pixels: 0.15 is 4 standard errors
     world = _view(far, cam_far, converted=to_mitsuba(far))  # the old world-frame conversion
-    assert _outliers(a, world) > 0.05 or kept_a - int((world.pixel_class == 1).sum()) > 20  # measured: 57 lost
+    # biased (measured: +3 %, mean z +0.68; while the raster took Mitsuba's float32 hits, 57 pixels were lost too)
+    assert _mean_z(a, world) > 0.3

@@ -90,7 +90,10 @@ def test_render_device_cpu_is_recorded(tmp_path):
     r, out = render_box_room(tmp_path, "cpu")
     assert r.returncode == 0, r.stderr
     renderer = json.loads((out / "meta.json").read_text())["references"]["renderer"]
-    assert renderer["variant"] == "llvm_ad_rgb" and renderer["device"].startswith("cpu: ")
+    # content names the device kind only (the same bytes on every machine); run.json names the CPU
+    assert renderer["variant"] == "llvm_ad_rgb" and renderer["device"] == "cpu"
+    run = json.loads((out / "run.json").read_text())["renderer"]
+    assert run["variant"] == "llvm_ad_rgb" and run["device"].startswith("cpu: ")
 
 
 def test_bad_render_device_is_refused_by_the_parser(tmp_path):

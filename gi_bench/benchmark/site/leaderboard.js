@@ -1,7 +1,9 @@
 /* gi-bench leaderboard: click a column header to sort (a second click reverses).
    Reads the sort values from the page's embedded JSON (<script id="leaderboard-data" type="application/json">),
    so the numbers sort exactly, not by their formatted text. "inf" sorts as +infinity, "-inf" as -infinity;
-   missing values (null) always go last. No network, no libraries: works when opened from file://. */
+   missing values (null) always go last. No network, no libraries: works when opened from file://.
+   The table's data-default-order is "1" while it is in the page's default ranking, else "0": the "than the method
+   above" marks (.mark.vs-above) refer to that ranking, and the stylesheet greys them in any other order. */
 (function () {
   "use strict";
 
@@ -31,6 +33,8 @@
     var cellsBySlug = {};
     spec.rows.forEach(function (row) { cellsBySlug[row.slug] = row.cells; });
     var headers = Array.prototype.slice.call(table.tHead.rows[0].cells);
+    var initial = headers.filter(function (h) { return h.hasAttribute("aria-sort"); })[0] || null;
+    var initialDir = initial ? initial.getAttribute("aria-sort") : null;
 
     function sortBy(th, dir) {
       var col = spec.columns[Number(th.getAttribute("data-col"))];
@@ -42,6 +46,8 @@
       items.forEach(function (item) { tbody.appendChild(item.tr); });
       headers.forEach(function (h) { if (h !== th) h.removeAttribute("aria-sort"); });
       th.setAttribute("aria-sort", dir === 1 ? "ascending" : "descending");
+      var isDefault = th === initial && th.getAttribute("aria-sort") === initialDir;
+      table.setAttribute("data-default-order", isDefault ? "1" : "0");
     }
 
     function onActivate(th) {

@@ -25,6 +25,7 @@ def main(source: Path) -> None:
     from gi_bench.benchmark.score import ScoreConfig, score_submission
     from gi_bench.benchmark.submission import write_predictions
     from gi_bench.dataset.io import read_ground_truth
+    from gi_bench.dataset.manifest import Manifest
     from gi_bench.files import sha256_file
 
     shutil.rmtree(HERE, ignore_errors=True)
@@ -51,6 +52,7 @@ def main(source: Path) -> None:
                                      "queries": int(len(qid))}},
                     "total": {"encoder_s": 1.0, "decoder_s": 2.0, "peak_memory_bytes": 1048576}},
         "dataset": {"format_version": manifest["format_version"],
+                    "inputs_sha256": Manifest.load(data / "manifest.json").split_inputs_sha256["val"],
                     "manifest_sha256": sha256_file(data / "manifest.json"),
                     "preset": manifest["preset"], "seed": manifest["seed"], "num_scenes": manifest["num_scenes"],
                     "split": "val"},
