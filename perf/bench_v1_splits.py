@@ -9,11 +9,13 @@ scene that was generated: wall seconds, the Mitsuba samples of the surface refer
 view's raster references. The figures:
 
 - the split's wall time on this machine, measured when the whole split was generated here, or
-  projected from the first K scenes (median and mean seconds per scene × the split's size);
+  projected from the first K scenes (the run's wall seconds per scene, start-up included, × the
+  split's size);
 - samples per scene (machine-independent; the same on any machine up to the adaptive stopping);
-- core-hours: wall seconds × the cores the run used (this machine's, with one process at a time
-  using all of them; with ``--workers W`` each of W processes is single-threaded), i.e. what
-  ``--executor dask`` on a cluster needs, plus its per-task start-up.
+- core-hours: each scene's wall seconds × the cores it used (with ``--workers 1`` one process uses
+  every core of the machine, an upper bound since part of a scene is single-threaded; with
+  ``--workers W`` > 1 each process is single-threaded, one core), summed and projected to the
+  split: what ``--executor dask`` on a cluster of single-threaded workers needs.
 
 One `RESULT` line per dataset folder. Timings depend on the load of the machine: run it alone.
 """
@@ -58,6 +60,12 @@ def summarize(folder: Path) -> dict:
     done = len(scenes)
     cores = os.cpu_count() or 1
     mean_s = statistics.fmean(wall)
+    last = log["runs"][-1]
+    workers = int(last.get("workers") or 1)
+    # one process uses every core (Mitsuba's threads); W worker processes are single-threaded each
+    cores_per_scene = cores if workers == 1 else 1
+    run_wall = last.get("wall_s")
+    per_scene_s = run_wall / done if run_wall and len(log["runs"]) == 1 else mean_s / workers
     rel_med = [m["references"]["rel_error_median"] for m in metas]
     rel_p95 = [m["references"]["rel_error_p95"] for m in metas]
     return {
@@ -74,9 +82,11 @@ def summarize(folder: Path) -> dict:
         "scene_wall_s_median": round(statistics.median(wall), 2),
         "scene_wall_s_mean": round(mean_s, 2),
         "scene_wall_s_max": round(max(wall), 2),
-        "split_hours": round(mean_s * size / 3600, 3),
+        "workers": workers,
+        "run_seconds_per_scene": round(per_scene_s, 3),
+        "split_hours": round(per_scene_s * size / 3600, 3),
         "split_hours_measured": done == size,
-        "core_hours": round(mean_s * size * cores / 3600, 3),
+        "core_hours": round(mean_s * size * cores_per_scene / 3600, 3),
         "cores": cores,
         "samples_per_scene_median": int(statistics.median(total)),
         "surface_samples_median": int(statistics.median(ref_samples)),
