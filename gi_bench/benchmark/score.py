@@ -61,6 +61,7 @@ from gi_bench.files import (
 )
 from gi_bench.metrics.aggregate import (
     AGGREGATED_QUERY_METRICS,
+    SCORED_METRICS,
     aggregate_queries,
     aggregate_views,
     mean_over_scenes,
@@ -320,7 +321,7 @@ def _score_scenes(data: Path, scene_ids: list[str], preds: dict, img_tmp: Path |
 
 def _ci_block(per_scene: dict) -> dict:
     """``ci95`` of a block: {metric: [lo, hi]} of the bootstrap over scenes (null bounds below 2 scenes)."""
-    cis = ci_over_scenes(per_scene, {**AGGREGATED_QUERY_METRICS, **IMAGE_METRICS})
+    cis = ci_over_scenes(per_scene, SCORED_METRICS)
     return {name: [json_value(lo), json_value(hi)] for name, (lo, hi) in cis.items()}
 
 
@@ -462,5 +463,5 @@ def r_info(results: list[dict], metric: str) -> bool:
         if mi:
             return bool(mi["higher_is_better"])
 
-    spec = AGGREGATED_QUERY_METRICS.get(metric) or IMAGE_METRICS.get(metric)
+    spec = SCORED_METRICS.get(metric)
     return bool(spec and spec.higher_is_better)

@@ -36,6 +36,9 @@ AGGREGATED_QUERY_METRICS: Mapping[str, MetricSpec] = {
 noise-corrected ``relmse_corrected`` (which needs the reference's standard error, so it is not in
 ``QUERY_METRICS``, whose functions take (pred, gt) only)."""
 
+SCORED_METRICS: Mapping[str, MetricSpec] = {**AGGREGATED_QUERY_METRICS, **IMAGE_METRICS}
+"""Every metric a results file can hold: the aggregated query metrics, then the image metrics."""
+
 
 def _capped(value: float, spec: MetricSpec) -> float:
     if spec.unit == "dB":

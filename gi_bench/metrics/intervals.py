@@ -36,8 +36,7 @@ from collections.abc import Iterable, Mapping
 
 import numpy as np
 
-from gi_bench.metrics.aggregate import AGGREGATED_QUERY_METRICS, PSNR_CAP_DB
-from gi_bench.metrics.image import IMAGE_METRICS
+from gi_bench.metrics.aggregate import PSNR_CAP_DB, SCORED_METRICS
 from gi_bench.metrics.query import MetricInputError, MetricSpec, lookup
 
 BOOTSTRAP_RESAMPLES = 2000
@@ -45,7 +44,6 @@ BOOTSTRAP_SEED = 0
 CONFIDENCE = 0.95
 BOOTSTRAP_METHOD = "percentile"
 
-_KNOWN_METRICS: Mapping[str, MetricSpec] = {**AGGREGATED_QUERY_METRICS, **IMAGE_METRICS}
 
 
 def bootstrap_settings(
@@ -79,7 +77,7 @@ def _as_float(v) -> float:
 
 def _clip(x: np.ndarray, metric: str | None) -> np.ndarray:
     """`x` with dB values clipped as `mean_over_scenes` clips them (see the module docstring)."""
-    if metric is not None and lookup(_KNOWN_METRICS, metric, "scored").unit == "dB":
+    if metric is not None and lookup(SCORED_METRICS, metric, "scored").unit == "dB":
         return np.clip(x, -PSNR_CAP_DB, PSNR_CAP_DB)
     return np.where(np.isinf(x), np.sign(x) * PSNR_CAP_DB, x)
 
