@@ -35,7 +35,8 @@ from (seed, step, rank) before each step, and the checkpoint holds the optimizer
 step (the learning rate is a pure function of the step). So continuing from the checkpoint of
 step k gives bit-identical weights to the uninterrupted run (tested on CPU).
 
-Validation metrics on the val split (every `val_every` steps and at the end), each a mean over
+Validation metrics on the val split (of `val_data`, a second dataset folder, when given: the v1 benchmark makes one
+folder per split; else of `data`), every `val_every` steps and at the end, each a mean over
 scenes of the scene's value on its (capped, fixed) query subset:
 - ``val_loss``: the training loss L above;
 - ``val_psnr_log1p``: ``10·log10(peak² / MSE)`` with MSE the mean squared difference of the log1p
@@ -90,6 +91,7 @@ class TrainConfig:
     data: str
     model: str
     out: str
+    val_data: str | None = None  # the dataset whose val split is scored (default: `data`)
     preset: str | None = None
     model_overrides: dict = field(default_factory=dict)
     steps: int = 1000
@@ -111,6 +113,7 @@ class TrainConfig:
     resume: bool = False
     overwrite: bool = False
     stop_after: int | None = None  # stop (with a resumable checkpoint) once this many steps are done
+    time_limit_s: float | None = None  # stop (with a resumable checkpoint) after the first step past this wall time
     num_workers: int = 0  # DataLoader worker processes reading scenes ahead
     cache_scenes: int = 4
     include_views: bool = False  # also train on the view raster queries (see gi_bench.dataset.torch_data)
@@ -148,6 +151,9 @@ class TrainConfig:
             positive_int("warmup_steps", self.warmup_steps, 0)
         if self.stop_after is not None:
             positive_int("stop_after", self.stop_after)
+        if self.time_limit_s is not None and (not isinstance(self.time_limit_s, int | float)
+                                              or not math.isfinite(self.time_limit_s) or self.time_limit_s <= 0):
+            p.append(f"time_limit_s must be a finite number of seconds > 0, got {self.time_limit_s!r}")
         for name in ("lr", "min_lr", "weight_decay", "grad_clip"):
             v = getattr(self, name)
             if not isinstance(v, int | float) or not math.isfinite(v) or v < 0:
@@ -335,8 +341,10 @@ class TrainResult:
         scores = (f"; val loss {v['loss']:.4f}, PSNR(log1p) {v['psnr_log1p']:.2f} dB "
                   f"(best constant: {b.get('loss', math.nan):.4f}, {b.get('psnr_log1p', math.nan):.2f} dB)"
                   if v else "")
+        peak = self.training.get("peak_memory_bytes")
+        memory = f", peak memory {peak / 2**20:.0f} MiB" if peak else ""
         return (f"trained {self.training.get('model')} for {self.steps_done} steps ({state}) in "
-                f"{self.wall_s:.1f} s{scores}; checkpoint {str(self.checkpoint)!r}, log {str(self.log_csv)!r}")
+                f"{self.wall_s:.1f} s{memory}{scores}; checkpoint {str(self.checkpoint)!r}, log {str(self.log_csv)!r}")
 
 
 def _resolve_device(config: TrainConfig, dist_info: _Dist):
@@ -389,10 +397,16 @@ def _resume_state(config: TrainConfig, data_identity: dict) -> dict:
     if diff:
         raise UsageError(f"--resume: the checkpoint was trained with {', '.join(diff)}; resume with the same "
                          "settings (or start a new run with --overwrite)")
-    old = data["training"].get("dataset", {}).get("manifest_sha256")
+    trained_on = data["training"].get("dataset", {})
+    old = trained_on.get("manifest_sha256")
     if old != data_identity["manifest_sha256"]:
-        raise UsageError(f"--resume: the checkpoint was trained on another dataset (manifest sha256 {old}); "
-                         f"resume on {data['training'].get('dataset', {}).get('path')!r} or start over")
+        inputs = trained_on.get("inputs_sha256")
+        if inputs is None or inputs != data_identity.get("inputs_sha256"):
+            raise UsageError(f"--resume: the checkpoint was trained on another dataset (manifest sha256 {old}); "
+                             f"resume on {trained_on.get('path')!r} or start over")
+        # The same scenes and queries, regenerated elsewhere: the references are other Monte Carlo estimates
+        # (Mitsuba's arithmetic follows the host), so training goes on, no longer bit-identical to one run.
+        data["resumed_on_regenerated_references"] = True
     return data
 
 
@@ -408,7 +422,7 @@ def train(config: TrainConfig, dist_info: _Dist | None = None) -> TrainResult:
     from gi_bench.dataset.torch_data import TrainBatches, open_split
 
     train_info = open_split(config.data, "train")
-    val_info = open_split(config.data, "val") if config.val_every else None
+    val_info = open_split(config.val_data or config.data, "val") if config.val_every else None
     if config.scenes_per_step % dist_info.world_size:
         raise UsageError(f"--scenes-per-step {config.scenes_per_step} cannot be split evenly over "
                          f"{dist_info.world_size} processes; choose a multiple of {dist_info.world_size}")
@@ -446,6 +460,10 @@ def train(config: TrainConfig, dist_info: _Dist | None = None) -> TrainResult:
         optimizer = torch.optim.AdamW(model.parameters(), lr=config.lr, betas=tuple(config.betas),
                                       weight_decay=config.weight_decay)
         start, rows, wall_before = 0, [], 0.0
+        if resume is not None and resume.get("resumed_on_regenerated_references") and dist_info.is_main:
+            sys.stderr.write("gi-bench: resuming on the same train inputs with references regenerated on another "
+                             "machine (another manifest); the run goes on, no longer bit-identical to one "
+                             "uninterrupted run\n")
         if resume is not None:
             state = resume["resume"]
             optimizer.load_state_dict(state["optimizer"])
@@ -484,7 +502,7 @@ def train(config: TrainConfig, dist_info: _Dist | None = None) -> TrainResult:
 
         def training_record(step: int) -> dict:
             return _training_record(config, train_info, step, wall(), last_val, baseline, device, dist_info,
-                                    use_amp, model_config)
+                                    use_amp, model_config, val_info)
 
         def save(step: int) -> None:
             if not dist_info.is_main:
@@ -529,8 +547,11 @@ def train(config: TrainConfig, dist_info: _Dist | None = None) -> TrainResult:
                                    "or check the dataset for bad values")
             optimizer.step()
             step += 1
+            # out of time: this step is the last, with a log row and a resumable checkpoint
+            out_of_time = config.time_limit_s is not None and time.perf_counter() - t0 >= config.time_limit_s
             row = None
-            if step % config.log_every == 0 or step == stop or (config.val_every and step % config.val_every == 0):
+            if step % config.log_every == 0 or step == stop or out_of_time or \
+                    (config.val_every and step % config.val_every == 0):
                 (loss_sum,) = _all_reduce_sum([float(total)], dist_info, device)
                 train_loss = loss_sum / config.scenes_per_step
                 row = {"step": step, "lr": lr, "train_loss": train_loss, "grad_norm": grad_norm,
@@ -544,8 +565,10 @@ def train(config: TrainConfig, dist_info: _Dist | None = None) -> TrainResult:
                 row["wall_s"] = round(wall(), 3)
                 rows.append(row)
             progress.step(f"loss={row['train_loss']:.4f}" if row else None)
-            if step % config.checkpoint_every == 0 or step == stop:
+            if step % config.checkpoint_every == 0 or step == stop or out_of_time:
                 save(step)
+            if out_of_time:
+                break
         if step == start:  # nothing to do (already at the target step): still leave a complete record
             save(step)
         progress.close()
@@ -624,6 +647,22 @@ def augment_rigid(sb, matrix):
     return SceneBatch(sb.scene_id, move(sb.scene_points), move(sb.queries), sb.target, sb.query_id)
 
 
+def peak_memory_bytes(device) -> int | None:
+    """The process's peak memory so far: on CUDA the tensors' high-water mark (`torch.cuda.max_memory_allocated`),
+    on the CPU the peak resident set size (``VmHWM``, Linux); None where neither can be read."""
+    import torch
+
+    if getattr(device, "type", str(device)) == "cuda":
+        return int(torch.cuda.max_memory_allocated(device))
+    try:
+        for line in Path("/proc/self/status").read_text().splitlines():
+            if line.startswith("VmHWM:"):
+                return int(line.split()[1]) * 1024
+    except (OSError, ValueError, IndexError):
+        pass
+    return None
+
+
 def hash_seed(*words: int) -> int:
     """A 63-bit seed from integers (stable across processes and Python versions, unlike hash())."""
     import numpy as np
@@ -633,7 +672,7 @@ def hash_seed(*words: int) -> int:
 
 
 def _training_record(config: TrainConfig, train_info, step: int, wall_s: float, val, baseline, device,
-                     dist_info: _Dist, use_amp: bool, model_config) -> dict:
+                     dist_info: _Dist, use_amp: bool, model_config, val_info=None) -> dict:
     import torch
 
     dev = str(device)
@@ -644,6 +683,7 @@ def _training_record(config: TrainConfig, train_info, step: int, wall_s: float, 
     return {
         "command": config.command or " ".join(shlex.quote(a) for a in sys.argv),
         "dataset": train_info.identity(),
+        "val_dataset": val_info.identity() if val_info is not None else None,
         "model": config.model,
         "preset": config.preset,
         "seed": config.seed,
@@ -652,6 +692,7 @@ def _training_record(config: TrainConfig, train_info, step: int, wall_s: float, 
         "target_steps": config.steps,
         "complete": step >= config.steps,
         "wall_s": round(wall_s, 3),
+        "peak_memory_bytes": peak_memory_bytes(device),
         "val": dict(val) if val else None,
         "constant_baseline": dict(baseline) if baseline else None,
         "device": dev,

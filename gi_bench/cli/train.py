@@ -15,6 +15,9 @@ DESCRIPTION = ("Train MODEL on the train split of DIR (loss on log(1+x), AdamW, 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--data", required=True, metavar="DIR", help="a dataset written by gi-bench generate")
+    p.add_argument("--val-data", default=None, metavar="DIR",
+                   help="score the val split of this dataset instead of DIR's (e.g. a gi-bench generate --split val "
+                        "folder beside a --split train one)")
     p.add_argument("--model", required=True, metavar="NAME", help="lte, renderformer or constant")
     p.add_argument("--preset", default=None, metavar="P", help="model preset (default: the model's default)")
     p.add_argument("--config", dest="model_overrides", action="append", type=key_value, default=[],
@@ -46,6 +49,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--log-csv", default=None, metavar="FILE", help="log path (default: log.csv beside CKPT)")
     p.add_argument("--stop-after", type=count(1, "--stop-after"), default=None, metavar="N",
                    help="stop once N steps are done, leaving a resumable CKPT (for time-limited jobs)")
+    p.add_argument("--time-limit-s", type=number(0.0, exclusive=True), default=None, metavar="S",
+                   help="stop after the first step that ends past S seconds of this run's wall time, leaving a "
+                        "resumable CKPT (for a job with a time slot; resume with --resume)")
     p.add_argument("--num-workers", type=count(0, "--num-workers"), default=0, metavar="W",
                    help="data loader worker processes (0)")
     p.add_argument("--no-amp", action="store_true", help="train in fp32 on CUDA too (default: bf16 autocast)")

@@ -73,7 +73,7 @@ class SplitInfo:
 
     def identity(self) -> dict:
         """What identifies the data a model was trained on (for the checkpoint's `training` record)."""
-        return {"path": str(self.root), "manifest_sha256": self.manifest_sha256, "preset": self.manifest.preset,
+        return {"path": str(self.root), **self.hashes(), "preset": self.manifest.preset,
                 "seed": self.manifest.seed, "num_scenes": self.manifest.num_scenes,
                 "format_version": self.manifest.format_version}
 

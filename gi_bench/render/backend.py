@@ -113,9 +113,12 @@ def content_renderer(backend: dict) -> dict:
 
 
 # what `load_mitsuba()` picks: "auto" (CUDA when usable, else LLVM), "cpu" (the LLVM variant)
-# or "cuda" (fail if there is none); the CLI's --render-device, set through `set_render_device`
+# or "cuda" (fail if there is none); the CLI's --render-device, set through `set_render_device`.
+# A process that sets none takes GI_BENCH_RENDER_DEVICE from the environment (default "auto"): how a whole
+# test run is put on one device (perf/gpu_suite.sh runs the analytic tiers on CUDA that way).
 RENDER_DEVICES = ("auto", "cpu", "cuda")
-_preference = "auto"
+RENDER_DEVICE_ENV = "GI_BENCH_RENDER_DEVICE"
+_preference: str | None = None  # None: the environment's, else "auto"
 _loaded: tuple | None = None  # (mi, dr, BackendInfo) once Mitsuba is imported: one variant per process
 
 
@@ -136,6 +139,16 @@ def set_render_device(device: str) -> None:
     _preference = device
 
 
+def environment_render_device() -> str:
+    """GI_BENCH_RENDER_DEVICE ("auto", "cpu" or "cuda"; unset or empty: "auto"); another value is a
+    `RenderBackendError` naming the fix."""
+    value = os.environ.get(RENDER_DEVICE_ENV, "").strip().lower() or "auto"
+    if value not in RENDER_DEVICES:
+        raise RenderBackendError(f"{RENDER_DEVICE_ENV}={value!r} is not a render device; set it to one of "
+                                 f"{', '.join(RENDER_DEVICES)} or unset it")
+    return value
+
+
 def _check_loaded(info, device: str) -> None:
     on_cuda = info.variant.startswith("cuda")
     if (device == "cuda" and not on_cuda) or (device == "cpu" and on_cuda):
@@ -151,7 +164,7 @@ def load_mitsuba(prefer: str | None = None):
     decides the variant for the whole process; a later call that asks for another device fails.
     """
     global _loaded
-    device = _preference if prefer is None else prefer
+    device = prefer if prefer is not None else (_preference or environment_render_device())
     _check_device(device)
     if _loaded is None:
         _loaded = _load(device)

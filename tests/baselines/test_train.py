@@ -158,3 +158,60 @@ def test_training_record_on_a_real_tiny_dataset(tmp_path_factory, tmp_path):
         assert math.isfinite(scores["loss"]) and math.isfinite(scores["psnr_log1p"]) and scores["scenes"] == 1
     assert record["val"] == result.val
     assert len(record["constant_baseline"]["irradiance"]) == 3
+
+
+def test_val_data_scores_the_val_split_of_another_folder(tmp_path):
+    """The v1 benchmark makes one folder per split: train on one, validate on the other's val split."""
+    train_only = write_synthetic_dataset(tmp_path / "train", n_train=3, n_val=0, scene_points=128, queries=48)
+    val_only = write_synthetic_dataset(tmp_path / "val", n_train=0, n_val=2, scene_points=128, queries=48, seed=1)
+    with pytest.raises(UsageError, match="has no val scenes"):
+        train(train_config(train_only, tmp_path / "a" / "model.pt"))
+    out = tmp_path / "b" / "model.pt"
+    result = train(train_config(train_only, out, steps=8, stop_after=6, val_data=str(val_only)))
+    assert result.val["scenes"] == 2 and not result.complete
+    _, info = load_checkpoint(out)
+    assert info.training["dataset"]["path"] == str(train_only.absolute())
+    assert info.training["val_dataset"]["path"] == str(val_only.absolute())
+    # the val folder is not among what the weights depend on: a resume may score another copy
+    copy = write_synthetic_dataset(tmp_path / "val2", n_train=0, n_val=1, scene_points=128, queries=48, seed=2)
+    assert train(train_config(train_only, out, steps=8, val_data=str(copy), resume=True)).steps_done == 8
+
+
+def test_time_limit_stops_with_a_resumable_checkpoint_and_records_peak_memory(data, tmp_path):
+    out = tmp_path / "run" / "model.pt"
+    first = train(train_config(data, out, steps=6, time_limit_s=1e-9))
+    assert first.steps_done == 1 and not first.complete  # at least one step, then out of time
+    assert read_checkpoint(out)["resume"]["step"] == 1
+    assert first.training["peak_memory_bytes"] > 0 and "peak memory" in first.summary_line()
+    assert train(train_config(data, out, steps=6, resume=True)).complete
+    with pytest.raises(UsageError, match="time_limit_s"):
+        train(train_config(data, tmp_path / "x.pt", time_limit_s=-1.0))
+
+
+def test_resume_accepts_the_same_inputs_with_regenerated_references(tmp_path_factory, tmp_path, capsys):
+    """A train split regenerated on another machine has the same inputs (split_inputs_sha256) and other Monte Carlo
+    references, so another manifest: resume goes on (and says so); other inputs are still refused."""
+    import json
+    import shutil
+
+    data = tmp_path / "data"
+    shutil.copytree(tiny_dataset(tmp_path_factory), data)
+    out = tmp_path / "run" / "model.pt"
+    train(train_config(data, out, steps=4, stop_after=2))
+    manifest = json.loads((data / "manifest.json").read_text())
+    assert read_checkpoint(out)["training"]["dataset"]["inputs_sha256"] == manifest["split_inputs_sha256"]["train"]
+    (data / "manifest.json").write_text(json.dumps(manifest, indent=3) + "\n")  # other bytes, same inputs
+    capsys.readouterr()
+    assert train(train_config(data, out, steps=4, resume=True)).complete
+    assert "references regenerated on another machine" in capsys.readouterr().err
+    manifest["split_inputs_sha256"]["train"] = "0" * 64
+    (data / "manifest.json").write_text(json.dumps(manifest, indent=1) + "\n")
+    with pytest.raises(UsageError, match="trained on another dataset"):
+        train(train_config(data, out, steps=4, resume=True))
+
+
+def test_a_part_stopped_by_the_time_limit_ends_with_a_log_row(data, tmp_path):
+    out = tmp_path / "run" / "model.pt"
+    train(train_config(data, out, steps=20, log_every=5, checkpoint_every=50, time_limit_s=1e-9))
+    rows = list(csv.DictReader(out.with_name("log.csv").open()))
+    assert [int(r["step"]) for r in rows] == [1] == [read_checkpoint(out)["resume"]["step"]]

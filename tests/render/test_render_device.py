@@ -8,6 +8,7 @@ Dr.Jit finds none and runs on a machine that has one.
 from __future__ import annotations
 
 import json
+import os
 import subprocess
 import sys
 
@@ -110,3 +111,19 @@ def test_auto_picks_cuda_where_a_gpu_is_usable():
     r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     variant, device = r.stdout.split(" ", 1)
     assert variant == "cuda_ad_rgb" and device.startswith("cuda")
+
+
+def _variant_under(env_value: str) -> subprocess.CompletedProcess:
+    code = ("from gi_bench.render.backend import load_mitsuba\n"
+            "try:\n    print(load_mitsuba()[2].variant)\n"
+            "except Exception as exc:\n    print('error:', exc)\n")
+    env = {**os.environ, "GI_BENCH_RENDER_DEVICE": env_value}
+    return subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120, env=env)
+
+
+def test_the_environment_chooses_the_device_of_a_process_that_sets_none():
+    assert _variant_under("cpu").stdout.strip() == "llvm_ad_rgb"
+    bad = _variant_under("gpu").stdout
+    assert "GI_BENCH_RENDER_DEVICE='gpu' is not a render device" in bad and "auto, cpu, cuda" in bad
+    if not _cuda_usable():
+        assert _variant_under("cuda").stdout.startswith("error:")

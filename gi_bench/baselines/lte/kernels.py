@@ -103,6 +103,8 @@ def sample_indices(xyz: torch.Tensor, n: int, sampler: str = "auto", fps_max_poi
 # Searches over at most this many points, or this many query-point pairs, run brute force (faster there).
 BRUTE_FORCE_POINTS = 8192
 BRUTE_FORCE_PAIRS = 1 << 22
+# Larger CPU searches use the k-d tree (`kdtree_knn`); False restores the torch-only searches (perf/ compares them).
+KDTREE_ON_CPU = True
 # (dx, dy) of the 9 columns of 3 cells around a cell: with keys x|y|z, a column is one run of sorted keys.
 _COLUMNS = [(dx, dy) for dx in (-1, 0, 1) for dy in (-1, 0, 1)]
 _CELL_LIMIT = (1 << 21) - 1
@@ -209,15 +211,34 @@ def grid_knn(queries: torch.Tensor, points: torch.Tensor, k: int, rounds: int = 
 def knn_search(queries: torch.Tensor, points: torch.Tensor, k: int, chunk: int = 4096) -> torch.Tensor:
     """[M, 3] queries, [N, 3] points -> [M, min(k, N)] int64 indices of the exact nearest points, nearest first.
 
-    Small searches (N <= `BRUTE_FORCE_POINTS` or M·N <= `BRUTE_FORCE_PAIRS`) use `brute_force_knn` (chunks
-    of `chunk` rows), larger ones `grid_knn`, so the work stays near-linear in M + N and the cost per query
-    is bounded whatever N is. Results agree except for the order of points
-    at equal distances. k > N is clamped to N."""
+    Small searches (M·N <= `BRUTE_FORCE_PAIRS`) use `brute_force_knn` (chunks of `chunk` rows); larger ones a
+    k-d tree on the CPU (`kdtree_knn`), and on other devices `brute_force_knn` up to `BRUTE_FORCE_POINTS` points
+    and `grid_knn` above, so the work stays near-linear in M + N and the cost per query is bounded whatever N
+    is. Results agree except for the order of points at (nearly: float32 against float64 distances) equal
+    distances. k > N is clamped to N."""
     if points.shape[0] == 0:
         raise ValueError("knn needs at least one point to search")
-    if points.shape[0] <= BRUTE_FORCE_POINTS or queries.shape[0] * points.shape[0] <= BRUTE_FORCE_PAIRS:
+    small = queries.shape[0] * points.shape[0] <= BRUTE_FORCE_PAIRS
+    if KDTREE_ON_CPU and queries.device.type == "cpu" and points.device.type == "cpu" and not small:
+        return kdtree_knn(queries, points, k)
+    if points.shape[0] <= BRUTE_FORCE_POINTS or small:
         return brute_force_knn(queries, points, k, chunk)
     return grid_knn(queries, points, k)
+
+
+def kdtree_knn(queries: torch.Tensor, points: torch.Tensor, k: int) -> torch.Tensor:
+    """[M, 3], [N, 3] CPU tensors -> [M, min(k, N)] int64 exact nearest points, nearest first, by a k-d tree
+    (`scipy.spatial.cKDTree`, distances in float64; O((M + N) log N), on `torch.get_num_threads()` threads).
+    On a 2-core CPU 5-10x faster than `brute_force_knn` / `grid_knn` at the sizes of a 20,000-point scene
+    (perf/RESULTS.md, "Where a training step goes")."""
+    from scipy.spatial import cKDTree
+
+    k = min(int(k), points.shape[0])
+    if queries.shape[0] == 0:
+        return torch.zeros(0, k, dtype=torch.long)
+    tree = cKDTree(points.detach().double().numpy())
+    _, index = tree.query(queries.detach().double().numpy(), k=k, workers=max(1, torch.get_num_threads()))
+    return torch.from_numpy(index.reshape(queries.shape[0], k).astype("int64", copy=False))
 
 
 # ----------------------------------------------------------------------------------------- PTv3 levels

@@ -16,7 +16,8 @@ from here; `knn` is the model's entry point to the ``gi_bench::knn`` operator.
 - `knn(queries, points, k, chunk)` (the registered operator ``gi_bench::knn``, running `knn_search`):
   exact k nearest neighbours, nearest first; k > N is clamped to N. Small searches run brute force
   (`brute_force_knn`: `torch.cdist` + `topk` in row chunks, memory O(chunk·N) whatever the number of
-  queries), larger ones a hash grid (`grid_knn`, O((M + N) log N)).
+  queries), larger ones a k-d tree on the CPU (`kdtree_knn`, scipy) and a hash grid elsewhere (`grid_knn`),
+  both O((M + N) log N).
 """
 
 from __future__ import annotations
@@ -31,13 +32,14 @@ from gi_bench.baselines.lte.kernels import (
     centre_count,
     farthest_point_sampling,
     grid_knn,
+    kdtree_knn,
     knn_search,
     sample_indices,
     voxel_grid_sampling,
 )
 
 __all__ = ["BRUTE_FORCE_PAIRS", "BRUTE_FORCE_POINTS", "brute_force_knn", "centre_count", "farthest_point_sampling",
-           "grid_knn", "knn", "knn_search", "sample_indices", "voxel_grid_sampling"]
+           "grid_knn", "kdtree_knn", "knn", "knn_search", "sample_indices", "voxel_grid_sampling"]
 
 
 def knn(queries: torch.Tensor, points: torch.Tensor, k: int, chunk: int = 4096) -> torch.Tensor:

@@ -245,6 +245,23 @@ def test_grid_knn_finds_the_exact_neighbours(k):
     assert got.shape == (500, k) and bool((d_got[:, 1:] >= d_got[:, :-1]).all())
 
 
+@pytest.mark.parametrize("k", [1, 8, 32])
+def test_kdtree_knn_finds_the_exact_neighbours_and_is_what_the_cpu_runs(k, monkeypatch):
+    scene, query = box_room_points(3000, 500, seed=10 + k)
+    points, queries = scene[:, :3], query[:, :3]
+    got = sampling.kdtree_knn(queries, points, k)
+    want = sampling.brute_force_knn(queries, points, k)
+    d_got = ((points[got] - queries[:, None]) ** 2).sum(-1)
+    d_want = ((points[want] - queries[:, None]) ** 2).sum(-1)
+    torch.testing.assert_close(d_got, d_want, rtol=1e-4, atol=1e-5)
+    assert got.dtype == torch.long and got.shape == (500, k) and bool((d_got[:, 1:] >= d_got[:, :-1]).all())
+    # above BRUTE_FORCE_PAIRS query-point pairs the CPU search is the k-d tree's
+    monkeypatch.setattr(kernels, "BRUTE_FORCE_PAIRS", 1000)
+    assert torch.equal(sampling.knn(queries, points, k), got)
+    assert sampling.kdtree_knn(queries[:0], points, k).shape == (0, k)
+    assert sampling.knn(queries, points[:3], k).shape == (500, min(k, 3))
+
+
 def test_knn_clamps_k_and_handles_isolated_queries():
     points = torch.rand(5, 3)
     assert sampling.knn(torch.rand(4, 3), points, 10).shape == (4, 5)
