@@ -233,28 +233,28 @@ def test_cpu_row_blocks_do_not_change_predictions(monkeypatch):
     torch.testing.assert_close(blocked, whole, rtol=1e-5, atol=1e-6)
 
 
-@pytest.mark.parametrize("k", [1, 8, 32])
-def test_grid_knn_finds_the_exact_neighbours(k):
-    scene, query = box_room_points(3000, 500, seed=k)
+def _assert_exact_neighbours(search, k: int, seed: int):
+    """That `search`(queries, points, k) finds neighbours at the brute-force distances, nearest first, as int64
+    indices; returns (queries, points, its result)."""
+    scene, query = box_room_points(3000, 500, seed=seed)
     points, queries = scene[:, :3], query[:, :3]
-    got = sampling.grid_knn(queries, points, k)
-    want = sampling.brute_force_knn(queries, points, k)
-    d_got = ((points[got] - queries[:, None]) ** 2).sum(-1)
-    d_want = ((points[want] - queries[:, None]) ** 2).sum(-1)
-    torch.testing.assert_close(d_got, d_want, rtol=1e-4, atol=1e-5)
-    assert got.shape == (500, k) and bool((d_got[:, 1:] >= d_got[:, :-1]).all())
-
-
-@pytest.mark.parametrize("k", [1, 8, 32])
-def test_kdtree_knn_finds_the_exact_neighbours_and_is_what_the_cpu_runs(k, monkeypatch):
-    scene, query = box_room_points(3000, 500, seed=10 + k)
-    points, queries = scene[:, :3], query[:, :3]
-    got = sampling.kdtree_knn(queries, points, k)
+    got = search(queries, points, k)
     want = sampling.brute_force_knn(queries, points, k)
     d_got = ((points[got] - queries[:, None]) ** 2).sum(-1)
     d_want = ((points[want] - queries[:, None]) ** 2).sum(-1)
     torch.testing.assert_close(d_got, d_want, rtol=1e-4, atol=1e-5)
     assert got.dtype == torch.long and got.shape == (500, k) and bool((d_got[:, 1:] >= d_got[:, :-1]).all())
+    return queries, points, got
+
+
+@pytest.mark.parametrize("k", [1, 8, 32])
+def test_grid_knn_finds_the_exact_neighbours(k):
+    _assert_exact_neighbours(sampling.grid_knn, k, seed=k)
+
+
+@pytest.mark.parametrize("k", [1, 8, 32])
+def test_kdtree_knn_finds_the_exact_neighbours_and_is_what_the_cpu_runs(k, monkeypatch):
+    queries, points, got = _assert_exact_neighbours(sampling.kdtree_knn, k, seed=10 + k)
     # above BRUTE_FORCE_PAIRS query-point pairs the CPU search is the k-d tree's
     monkeypatch.setattr(kernels, "BRUTE_FORCE_PAIRS", 1000)
     assert torch.equal(sampling.knn(queries, points, k), got)
