@@ -549,6 +549,8 @@ def train(config: TrainConfig, dist_info: _Dist | None = None) -> TrainResult:
             step += 1
             # out of time: this step is the last, with a log row and a resumable checkpoint
             out_of_time = config.time_limit_s is not None and time.perf_counter() - t0 >= config.time_limit_s
+            if config.time_limit_s is not None and dist_info.enabled:  # every rank stops at the same step
+                out_of_time = _all_reduce_sum([float(out_of_time)], dist_info, device)[0] > 0
             row = None
             if step % config.log_every == 0 or step == stop or out_of_time or \
                     (config.val_every and step % config.val_every == 0):

@@ -215,3 +215,16 @@ def test_a_part_stopped_by_the_time_limit_ends_with_a_log_row(data, tmp_path):
     train(train_config(data, out, steps=20, log_every=5, checkpoint_every=50, time_limit_s=1e-9))
     rows = list(csv.DictReader(out.with_name("log.csv").open()))
     assert [int(r["step"]) for r in rows] == [1] == [read_checkpoint(out)["resume"]["step"]]
+
+
+def test_ddp_ranks_stop_together_at_the_time_limit(data, tmp_path):
+    """Under torchrun the ranks agree on the step the time limit ends (else one would wait for the other forever)."""
+    out = tmp_path / "ddp" / "model.pt"
+    cmd = [sys.executable, "-m", "torch.distributed.run", "--standalone", "--nproc_per_node", "2",
+           "-m", "gi_bench.cli", "train", "--data", str(data), "--model", "constant", "--out", str(out),
+           "--steps", "50", "--scenes-per-step", "2", "--queries-per-scene", "16", "--val-every", "0",
+           "--log-every", "1", "--device", "cpu", "--time-limit-s", "1e-9"]
+    r = subprocess.run(cmd, capture_output=True, text=True, timeout=300, env={**os.environ, "OMP_NUM_THREADS": "1"})
+    assert r.returncode == 0, r.stderr[-3000:]
+    assert r.stdout.count("trained constant for 1 steps (stopped") == 1
+    assert read_checkpoint(out)["resume"]["step"] == 1
