@@ -341,7 +341,7 @@ class _Surfaces:
         if include_lights:
             for li, light in enumerate(scene.lights):
                 area = light.area()
-                if light.kind != "distant" and area > 0 and math.isfinite(area):
+                if not light.is_infinite and area > 0 and math.isfinite(area):
                     self.lights.append((li, light))
                     light_areas.append(area)
         all_areas = np.concatenate(areas + [np.asarray(light_areas, np.float64)])

@@ -27,8 +27,10 @@ import numpy as np
 
 Rgb = tuple[float, float, float]
 
-LightKind = Literal["rect", "disk", "sphere", "distant"]
-LIGHT_KINDS: tuple[str, ...] = ("rect", "disk", "sphere", "distant")
+LightKind = Literal["rect", "disk", "sphere", "distant", "dome"]
+LIGHT_KINDS: tuple[str, ...] = ("rect", "disk", "sphere", "distant", "dome")
+# lights at infinity: they have a direction (distant) or a whole sphere of directions (dome), no position
+INFINITE_LIGHT_KINDS: tuple[str, ...] = ("distant", "dome")
 
 
 @dataclass
@@ -131,9 +133,17 @@ class Light:
     origin, and emit along their local −Z; a rect is ``width`` along local X and ``height``
     along local Y. Sphere lights emit from their whole surface. Distant lights shine along
     their local −Z with angular diameter ``angle`` degrees (``intensity`` then is radiance of
-    the sun disk, per the spec).
+    the sun disk, per the spec). A dome light is the environment at infinity, emitting inward:
+    radiance ``L(d) = intensity · 2^exposure · color · texture(d)`` arriving from direction d
+    (``normalize`` has no effect: a dome has no area). ``texture`` is None (a constant dome) or a
+    latitude-longitude image [H, W, 3] float32 (linear) in the OpenEXR convention, in the light's
+    local frame: pixel column x has longitude π·(1 − 2(x + ½)/W), row y latitude
+    π·(½ − (y + ½)/H); direction (cos lat · sin lon, sin lat, cos lat · cos lon), so the top
+    pole is local +Y and the image centre looks along local +Z (the UsdLux DomeLight rule).
+    ``texture_file`` names the file it came from (provenance only).
 
-    transform: [4, 4] float64 local-to-world, rigid (rotation and translation only).
+    transform: [4, 4] float64 local-to-world, rigid (rotation and translation only; a dome's
+    translation is irrelevant).
     """
 
     name: str
@@ -148,11 +158,24 @@ class Light:
     radius: float = 0.5
     angle: float = 0.53
     room: int = -1
+    texture: np.ndarray | None = field(default=None, repr=False)
+    texture_file: str = ""
 
     def __post_init__(self) -> None:
         if self.kind not in LIGHT_KINDS:
             raise ValueError(f"unknown light kind {self.kind!r}; expected one of {LIGHT_KINDS}")
         self.transform = np.asarray(self.transform, dtype=np.float64).reshape(4, 4)
+        if self.texture is not None:
+            if self.kind != "dome":
+                raise ValueError(f"only dome lights carry a texture, not {self.kind!r} light {self.name!r}")
+            self.texture = np.ascontiguousarray(self.texture, dtype=np.float32)
+            if self.texture.ndim != 3 or self.texture.shape[2] != 3 or min(self.texture.shape[:2]) < 1:
+                raise ValueError(f"a dome texture is [H, W, 3], got {self.texture.shape}")
+
+    @property
+    def is_infinite(self) -> bool:
+        """A light at infinity (distant, dome): no position, no area."""
+        return self.kind in INFINITE_LIGHT_KINDS
 
     def area(self) -> float:
         """World-space emitting area in m² (0 for distant lights)."""
@@ -167,7 +190,7 @@ class Light:
     def radiance(self) -> np.ndarray:
         """[3] float64 emitted radiance in W·sr⁻¹·m⁻² per the UsdLux rule above."""
         value = self.intensity * 2.0**self.exposure * np.asarray(self.color, dtype=np.float64)
-        if self.normalize and self.kind != "distant" and self.area() > 0:
+        if self.normalize and not self.is_infinite and self.area() > 0:
             value = value / self.area()
         return value
 
@@ -343,7 +366,7 @@ class Scene:
     def bounds(self) -> tuple[np.ndarray, np.ndarray]:
         """Axis-aligned bounds of all mesh vertices (and light positions)."""
         pts = [m.vertices for m in self.meshes if len(m.vertices)]
-        pts += [lt.position[None].astype(np.float32) for lt in self.lights if lt.kind != "distant"]
+        pts += [lt.position[None].astype(np.float32) for lt in self.lights if not lt.is_infinite]
         if not pts:
             return np.zeros(3), np.zeros(3)
         allp = np.concatenate(pts).astype(np.float64)

@@ -20,7 +20,7 @@ PACKAGE = ROOT / "gi_bench"
 LAYERS: list[set[str]] = [
     {"gi_bench", "gi_bench.errors", "gi_bench.files", "gi_bench.timestamps", "gi_bench.progress",
      "gi_bench.machine", "gi_bench.scene", "gi_bench.values"},
-    {"gi_bench.generators", "gi_bench.usd", "gi_bench.points", "gi_bench.metrics"},
+    {"gi_bench.generators", "gi_bench.usd", "gi_bench.meshfiles", "gi_bench.points", "gi_bench.metrics"},
     {"gi_bench.render", "gi_bench.dataset"},
     {"gi_bench.pipeline"},
     {"gi_bench.baselines"},

@@ -149,6 +149,19 @@ def split_setting(text: str) -> tuple[str, str, object]:
 # --- an argument of several commands (generate and render) -------------------------------
 
 
+# gi_bench.usd's DEFAULT_SUBDIVISION_LEVEL and MAX_SUBDIVISION_LEVEL, written out so that --help imports no library
+# (a test keeps them equal)
+SUBDIVISION_LEVEL_HELP = ("refine USD subdivision surfaces (subdivisionScheme catmullClark, loop or bilinear) N times "
+                          "before triangulating them, each level 4x the faces (default: 2; 0: read the control cages; "
+                          "at most 6)")
+
+
+def add_subdivision_level_arg(p: argparse.ArgumentParser) -> None:
+    """``--subdivision-level N`` (render, inspect); None when not given: the reader's default."""
+    p.add_argument("--subdivision-level", type=count(0, "--subdivision-level"), default=None, metavar="N",
+                   help=SUBDIVISION_LEVEL_HELP)
+
+
 def add_render_device_arg(p: argparse.ArgumentParser) -> None:
     p.add_argument("--render-device", default="auto", choices=RENDER_DEVICES,
                    help="Mitsuba variant of the references: auto (cuda_ad_rgb when a CUDA GPU is usable, else "

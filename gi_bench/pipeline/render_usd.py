@@ -8,18 +8,22 @@ dataset layout (docs/data-format.md, `gi_bench.dataset.layout`), written straigh
     triangles), written with `write_usd`. Its provenance (root layer customLayerData) names
     the source file, the sha256 of its root layer, the gi-bench version and every setting.
 ``scene_points.parquet``, ``queries.parquet``, ``ground_truth.parquet``
-    The data-contract files. Query points the probe check rejects (and points on glossy
-    surfaces, see below) are dropped from both ``queries.parquet`` and
-    ``ground_truth.parquet``; their ids stay unused and they are counted per reason.
+    The data-contract files. Query points the probe check rejects (and, with
+    ``--lambertian-only``, points on glossy surfaces) are dropped from both ``queries.parquet``
+    and ``ground_truth.parquet``; their ids stay unused and they are counted per reason.
 ``views/<view_id>.json``, ``.exr``, ``.png``, ``_pt.exr``, ``_pt.png``
     ``--views K`` (default 1) cameras at ``--resolution WxH`` (default 256x256): each pixel's
-    primary hit on a Lambertian surface is a query point appended to queries.parquet after
-    the sampled ones (``view_id`` = the view's index, ``px``/``py`` its pixel, query ids
-    continuing) with its reference in ground_truth.parquet, at the same estimator settings;
-    the shaded raster with AOVs (EXR), a PNG preview and a conventional ``mi.render``
-    image at ``--pt-spp`` (default 64; 0 skips it). Cameras: `place_cameras` in the rooms of
-    a gi-bench scene; a scene without rooms (any third-party USD) gets cameras around its
-    bounds looking at the centre, or inside it when the outside shows no surface fronts
+    primary hit on a surface (Lambertian or not, as the surface queries) is a query point
+    appended to queries.parquet after the sampled ones (``view_id`` = the view's index,
+    ``px``/``py`` its pixel, query ids continuing) with its reference in ground_truth.parquet,
+    at the same estimator settings; the shaded raster with AOVs (EXR), a PNG preview and a
+    conventional ``mi.render`` image at ``--pt-spp`` (default 64; 0 skips it). Cameras: the
+    stage's own perspective ``UsdGeom.Camera`` prims first, in stage order (pinhole: their
+    transform and vertical field of view, clipped to their ``clippingRange``; an aperture
+    aspect ratio unlike ``--resolution``'s is warned, the vertical field of view kept;
+    ``--no-stage-cameras`` ignores them); the rest `place_cameras` in the rooms of a gi-bench
+    scene; a scene without rooms (any third-party USD) gets cameras around its bounds looking
+    at the centre, or inside it when the outside shows no surface fronts
     (`place_cameras_without_rooms`). Rejected pixels are absent and counted in the view JSON.
 ``meta.json``
     Content statistics (`RenderedSceneMeta`): triangles, meshes, lights by kind, glossiness,
@@ -35,11 +39,14 @@ and a run is a pure function of (file, settings).
 
 Query points
 ------------
-Sampled (``--num-queries``, default 65536): area-uniform over the exposed faces of the
-meshes whose material is Lambertian (`gi_bench.points.sample_query_points` on the scene
-without its glossy meshes). The probe-ray estimator recovers irradiance as
-``E = π (Lo − Le) / ρ``, which holds only on Lambertian surfaces, and third-party USD often
-uses UsdPreviewSurface's default roughness 0.5 (glossy) for some of its materials.
+Sampled (``--num-queries``, default 65536): area-uniform over the exposed faces of every
+mesh (`gi_bench.points.sample_query_points`; UsdLux lights are not meshes and carry no
+queries). Irradiance does not depend on the surface's BSDF: points on Lambertian surfaces are
+estimated by the probe-ray estimator (``E = π (Lo − Le) / ρ``), points on any other surface
+(third-party USD often leaves UsdPreviewSurface's default roughness 0.5) by the BSDF-independent
+gather estimator (`gi_bench.render.estimator`); meta.json counts the kept queries per estimator
+(``references.estimators``). ``--lambertian-only`` samples on Lambertian meshes only and drops
+any other query (reason ``glossy``), as gi-bench did before the gather estimator was used here.
 
 From a file (``--queries FILE.parquet``): columns ``x y z nx ny nz`` (any float or integer
 type, gi-bench's canonical frame), optionally ``albedo_r albedo_g albedo_b`` (all three,
@@ -52,8 +59,7 @@ on the surface it lies on with the probe estimator's own geometry: a ray from 1 
 the point (`PROBE_OFFSET`) along −normal, at most 2 mm long, is cast into the Mitsuba
 scene; the hit triangle is mapped back to its source mesh and face
 (`MitsubaScene.source_faces`), whose albedo is `Mesh.albedo_per_face` (the same value the
-sampled points carry) and whose material says whether it is glossy. Queries that hit a
-glossy surface are dropped (reason ``glossy``) before rendering; queries that hit nothing
+sampled points carry: the surface's diffuse colour, glossy or not). Queries that hit nothing
 are left to the probe check, which drops them (``missed``, ``occluded``, ...). A file's
 own albedo columns, when present, are kept as given.
 
@@ -106,6 +112,7 @@ from gi_bench.files import (
     new_token,
     sha256_file,
 )
+from gi_bench.pipeline.scene_files import read_scene_file
 from gi_bench.pipeline.views import ViewSettings, render_scene_views, view_meta, view_rows, view_timings
 from gi_bench.points import sample_query_points, sample_scene_points
 from gi_bench.render.backend import RENDER_DEVICES, content_renderer, load_mitsuba, set_render_device
@@ -115,7 +122,7 @@ from gi_bench.render.mitsuba_scene import ConversionWarning, needs_centring, to_
 from gi_bench.render.views import place_cameras
 from gi_bench.scene import LIGHT_KINDS
 from gi_bench.timestamps import utc_now
-from gi_bench.usd import UsdReadWarning, read_usd
+from gi_bench.usd import DEFAULT_SUBDIVISION_LEVEL, MAX_SUBDIVISION_LEVEL, UsdReadWarning
 from gi_bench.values import is_integer, is_real
 
 DEFAULT_NUM_QUERIES = 65536
@@ -169,6 +176,9 @@ class RenderConfig:
     height: int = DEFAULT_RESOLUTION[1]
     pt_spp: int = DEFAULT_PT_SPP
     render_device: str = "auto"  # Mitsuba variant: auto (CUDA if usable) | cpu (LLVM) | cuda
+    lambertian_only: bool = False  # queries and view pixels on Lambertian surfaces only (module docstring)
+    subdivision_level: int = DEFAULT_SUBDIVISION_LEVEL  # refinements of USD subdivision surfaces (0: the cages)
+    stage_cameras: bool = True  # the stage's own cameras make the first views (module docstring)
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "scene", Path(self.scene))
@@ -219,6 +229,9 @@ class RenderConfig:
                 and 1 <= self.height <= 8192):
             problems.append(f"--resolution must be WxH with 1 <= W, H <= 8192, got {self.width!r}x{self.height!r}; "
                             "pass e.g. 256x256")
+        if not is_integer(self.subdivision_level) or not 0 <= self.subdivision_level <= MAX_SUBDIVISION_LEVEL:
+            problems.append(f"--subdivision-level must be an integer in [0, {MAX_SUBDIVISION_LEVEL}], got "
+                            f"{self.subdivision_level!r}; pass e.g. {DEFAULT_SUBDIVISION_LEVEL} (0 reads the cages)")
         if not is_integer(self.pt_spp) or self.pt_spp < 0:
             problems.append(f"--pt-spp must be an integer >= 0, got {self.pt_spp!r}; pass e.g. 64 (0 skips the image)")
         return problems
@@ -237,6 +250,9 @@ class RenderConfig:
             "views": int(self.views),
             "resolution": [int(self.width), int(self.height)],
             "pt_spp": int(self.pt_spp),
+            "lambertian_only": bool(self.lambertian_only),
+            "subdivision_level": int(self.subdivision_level),
+            "stage_cameras": bool(self.stage_cameras),
         }
 
 
@@ -617,7 +633,7 @@ class _References:
     stderr: np.ndarray  # [K, 3]
     spp: np.ndarray  # [K]
     dropped: dict[str, int]  # per reason
-    rendered: int  # queries handed to the estimator (the non-glossy ones)
+    rendered: int  # queries handed to the estimator
     stats: dict  # the estimator's statistics (timing and backend included)
 
 
@@ -637,7 +653,7 @@ def _read_and_convert(config: RenderConfig, warn: Callable[[str], None], stages:
     """Read the USD stage into a `Scene` and convert it to Mitsuba, passing on every warning."""
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", UsdReadWarning)  # reported from the scene's metadata below
-        scene = read_usd(config.scene)
+        scene = read_scene_file(config.scene, emit_warnings=False, subdivision_level=int(config.subdivision_level))
     reader_warnings = [str(w) for w in scene.metadata.get("reader_warnings", [])]
     for w in reader_warnings:
         warn(w)
@@ -664,21 +680,23 @@ def _scene_points(config: RenderConfig, scene):
 
 
 def _queries(config: RenderConfig, inputs: _Inputs, qfile: QueryFile | None) -> _Queries:
-    """Sample the query points on the Lambertian meshes (or take the file's) and look up the surfaces under
-    them; a file without albedo columns takes the scene's."""
+    """Sample the query points on the meshes (Lambertian ones only with ``lambertian_only``; or take the
+    file's) and look up the surfaces under them; a file without albedo columns takes the scene's."""
     scene = inputs.scene
     sampled = None
     if qfile is None:
-        lambertian = [m for m in scene.meshes
+        meshes = scene.meshes
+        if config.lambertian_only:
+            meshes = [m for m in scene.meshes
                       if m.material in scene.materials and not scene.materials[m.material].is_glossy]
         try:
-            sampled = sample_query_points(dataclasses.replace(scene, meshes=lambertian),
+            sampled = sample_query_points(dataclasses.replace(scene, meshes=meshes),
                                           config.resolved_num_queries, purpose_rng(config.seed, PURPOSE_QUERIES))
         except ValueError as exc:
-            if not lambertian:
-                raise UsageError(f"cannot place query points on {str(config.scene)!r}: every material is glossy, "
-                                 "and ground truth needs Lambertian surfaces; give some surfaces a diffuse "
-                                 "UsdPreviewSurface (useSpecularWorkflow 1, black specularColor)") from None
+            if config.lambertian_only and not meshes and scene.meshes:
+                raise UsageError(f"cannot place query points on {str(config.scene)!r} with --lambertian-only: "
+                                 "every material is glossy; drop --lambertian-only (glossy surfaces are "
+                                 "estimated by the BSDF-independent estimator)") from None
             raise _sampling_error(config, "query points", exc) from None
         values = sampled.values
         query_id = np.arange(len(values), dtype=np.uint32)
@@ -692,11 +710,11 @@ def _queries(config: RenderConfig, inputs: _Inputs, qfile: QueryFile | None) -> 
 
 
 def _surface_references(config: RenderConfig, scene, queries: _Queries, from_file: bool) -> _References:
-    """Render the references of the non-glossy queries; drop what the probe check rejects (counted per
-    reason). Refuses a run where no query is left."""
+    """Render the references of the queries (with ``lambertian_only``, not of those on glossy surfaces); drop
+    what the probe check rejects (counted per reason). Refuses a run where no query is left."""
     values, surfaces = queries.values, queries.surfaces
-    # Queries on glossy surfaces cannot be rendered by the probe estimator: drop them first.
-    render_mask = ~surfaces.glossy
+    # --lambertian-only: queries on glossy surfaces are dropped before rendering
+    render_mask = ~surfaces.glossy if config.lambertian_only else np.ones(len(values), bool)
     settings = ReferenceSettings(target_rel_error=float(config.target_rel_error), min_spp=int(config.min_spp),
                                  max_spp=int(config.max_spp), seed=reference_seed(config.seed),
                                  allow_dark=bool(config.allow_dark))
@@ -704,11 +722,12 @@ def _surface_references(config: RenderConfig, scene, queries: _Queries, from_fil
     if render_mask.any():
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", ConversionWarning)  # the same scene converted again
-            gt = query_ground_truth(scene, values[render_mask], settings)
+            gt = query_ground_truth(scene, values[render_mask], settings,
+                                    glossy="reject" if config.lambertian_only else "estimate")
     rendered = np.flatnonzero(render_mask)
     kept = rendered[gt.keep] if gt is not None else rendered[:0]
     dropped = dict(gt.stats["dropped"]) if gt is not None else {}
-    dropped[DROP_GLOSSY] = int(surfaces.glossy.sum())
+    dropped[DROP_GLOSSY] = int((~render_mask).sum()) + int(dropped.get(DROP_GLOSSY, 0))
     if gt is not None:
         irradiance, stderr, spp = gt.irradiance, gt.stderr, gt.spp
         # Kept queries always lie on a mesh (a probe that hits a light's black surface is
@@ -726,14 +745,28 @@ def _surface_references(config: RenderConfig, scene, queries: _Queries, from_fil
     return _References(kept, irradiance, stderr, spp, dropped, int(render_mask.sum()), gt.stats)
 
 
-def _views(config: RenderConfig, inputs: _Inputs, query_id: np.ndarray):
-    """Place the cameras and render the views at the references' settings, with seeds of their own; their
-    raster rows follow the surface queries' ids. Returns (view results, `ViewRows`)."""
+def _views(config: RenderConfig, inputs: _Inputs, query_id: np.ndarray, warn: Callable[[str], None]):
+    """The cameras (the stage's own first, then placed ones) and their views at the references' settings, with
+    seeds of their own; their raster rows follow the surface queries' ids. Returns (view results, `ViewRows`)."""
     views: list = []
     if config.views > 0:
+        scene = inputs.scene
+        cameras = list(scene.cameras[:config.views]) if config.stage_cameras else []
+        info = scene.metadata.get("stage_cameras", {}) if isinstance(scene.metadata, dict) else {}
+        clips = []
+        for cam in cameras:
+            c = info.get(cam.name, {}) if isinstance(info, dict) else {}
+            clips.append((float(c.get("near", 0.0)), c.get("far")) if c else None)
+            aspect = c.get("aspect") if c else None
+            if aspect and abs(aspect - config.width / config.height) > 0.01 * aspect:
+                warn(f"camera {cam.name!r}: its aperture's aspect ratio is {aspect:.4g} but --resolution "
+                     f"{config.width}x{config.height} gives {config.width / config.height:.4g}; its vertical field "
+                     "of view is kept")
         try:
-            cameras = place_cameras(inputs.scene, int(config.views), purpose_rng(config.seed, PURPOSE_CAMERAS),
-                                    inputs.converted)
+            placed = place_cameras(scene, int(config.views) - len(cameras),
+                                   purpose_rng(config.seed, PURPOSE_CAMERAS), inputs.converted)
+            cameras += placed
+            clips += [None] * len(placed)
         except ValueError as exc:
             raise UsageError(f"cannot place {config.views} camera(s) in {str(config.scene)!r}: {exc}; "
                              "pass --views 0 to render no views") from None
@@ -741,8 +774,9 @@ def _views(config: RenderConfig, inputs: _Inputs, query_id: np.ndarray):
                       .generate_state(len(cameras), np.uint32)]
         view_config = ViewSettings(views=int(config.views), width=int(config.width), height=int(config.height),
                                    pt_spp=int(config.pt_spp), target_rel_error=float(config.target_rel_error),
-                                   min_spp=int(config.min_spp), max_spp=int(config.max_spp))
-        views = render_scene_views(inputs.converted, cameras, view_config, view_seeds, scene=inputs.scene)
+                                   min_spp=int(config.min_spp), max_spp=int(config.max_spp),
+                                   lambertian_only=bool(config.lambertian_only))
+        views = render_scene_views(inputs.converted, cameras, view_config, view_seeds, scene=scene, clips=clips)
     try:
         rows = view_rows(views, first_query_id=int(query_id.max()) + 1 if len(query_id) else 0)
     except ValueError as exc:
@@ -762,7 +796,7 @@ def _reference_stats(queries: _Queries, refs: _References) -> dict:
     return stats
 
 
-def _queries_meta(queries: _Queries, refs: _References, qfile: QueryFile | None) -> dict:
+def _queries_meta(config: RenderConfig, queries: _Queries, refs: _References, qfile: QueryFile | None) -> dict:
     """meta.json's ``queries``: where the query points came from and how many were kept."""
     n, kept = int(len(queries.values)), int(len(refs.kept))
     if qfile is None:
@@ -770,7 +804,7 @@ def _queries_meta(queries: _Queries, refs: _References, qfile: QueryFile | None)
         return {"source": "sampled", "count": n, "kept": kept,
                 "drawn": int(queries.sampled.drawn), "rejected": int(queries.sampled.rejected),
                 "on_meshes": int((source >= 0).sum()), "on_lights": int((source < 0).sum()),
-                "surfaces": "lambertian meshes"}
+                "surfaces": "lambertian meshes" if config.lambertian_only else "all meshes"}
     return {"source": "file", "count": n, "kept": kept,
             "path": str(qfile.path.absolute()), "sha256": qfile.sha256,
             "albedo": "file" if qfile.has_albedo else "scene", "normalized_normals": qfile.normalized}
@@ -855,7 +889,7 @@ def render_usd(config: RenderConfig, warn: Callable[[str], None] | None = None) 
     stages.lap("points_s")
     refs = _surface_references(config, inputs.scene, queries, from_file=qfile is not None)
     stages.lap("references_s")
-    views, rows = _views(config, inputs, queries.query_id)  # view ids follow every query id, kept or not
+    views, rows = _views(config, inputs, queries.query_id, warn)  # view ids follow every query id, kept or not
     stages.lap("views_s")
     stats = _reference_stats(queries, refs)
 
@@ -864,7 +898,8 @@ def render_usd(config: RenderConfig, warn: Callable[[str], None] | None = None) 
                                queries.values[refs.kept], queries.query_id[refs.kept], views, rows,
                                SurfaceReferences(refs.irradiance, refs.stderr, refs.spp))
         files = write_scene_files(tmp, content)
-        meta = _scene_meta(config, inputs, scene_points, _queries_meta(queries, refs, qfile), stats, files, views, rows)
+        meta = _scene_meta(config, inputs, scene_points, _queries_meta(config, queries, refs, qfile), stats, files,
+                           views, rows)
         (tmp / META_NAME).write_text(meta.to_json(), encoding="utf-8")
         stages.lap("write_s")
         run = {

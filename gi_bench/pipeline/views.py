@@ -49,6 +49,7 @@ class ViewSettings:
     min_spp: int
     max_spp: int
     emitter_sampling: str = DEFAULT_EMITTER_SAMPLING  # the raster queries' emitter selection (render.emitters)
+    lambertian_only: bool = False  # glossy pixels are no query candidates (render.views.render_view)
 
     def validate(self) -> list[str]:
         problems = []
@@ -75,16 +76,20 @@ class ViewRows:
     spp: np.ndarray  # [P] uint32
 
 
-def render_scene_views(converted, cameras, settings: ViewSettings, seeds: list[int], scene=None) -> list:
+def render_scene_views(converted, cameras, settings: ViewSettings, seeds: list[int], scene=None,
+                       clips: list | None = None) -> list:
     """One `ViewResult` per camera, view ids ``view_00``, ``view_01``, ... (estimator seed per view).
-    `scene`: the `Scene` that `converted` was made from, for room-aware emitter selection."""
+    `scene`: the `Scene` that `converted` was made from, for room-aware emitter selection. `clips`: per camera,
+    None or its (near, far) clipping range (`gi_bench.render.views.render_view`)."""
     if len(seeds) != len(cameras):
         raise ValueError(f"need one seed per camera, got {len(seeds)} for {len(cameras)}")
+    clips = [None] * len(cameras) if clips is None else list(clips)
     return [render_view(converted, cam, settings.width, settings.height, view_id=view_id(k),
                         target_rel_error=settings.target_rel_error, min_spp=settings.min_spp,
                         max_spp=settings.max_spp, seed=int(s), pt_spp=settings.pt_spp,
-                        emitter_sampling=settings.emitter_sampling, scene=scene)
-            for k, (cam, s) in enumerate(zip(cameras, seeds, strict=True))]
+                        emitter_sampling=settings.emitter_sampling, scene=scene,
+                        lambertian_only=settings.lambertian_only, clip=clip)
+            for k, (cam, s, clip) in enumerate(zip(cameras, seeds, clips, strict=True))]
 
 
 def view_rows(results: list, first_query_id: int) -> ViewRows:

@@ -63,8 +63,13 @@ def _relative_error(irradiance: np.ndarray, stderr: np.ndarray) -> np.ndarray:
     return np.divide(sy, y, out=np.zeros_like(y), where=y > 0)
 
 
-def query_ground_truth(scene: Scene, queries: np.ndarray, settings: ReferenceSettings) -> QueryGroundTruth:
-    """Reference irradiance at query points ([M, 9] or at least [M, 6]: position, normal)."""
+def query_ground_truth(scene: Scene, queries: np.ndarray, settings: ReferenceSettings,
+                       glossy: str = "estimate") -> QueryGroundTruth:
+    """Reference irradiance at query points ([M, 9] or at least [M, 6]: position, normal).
+
+    glossy: ``"estimate"`` (default) estimates points on non-Lambertian surfaces with the BSDF-independent
+    gather estimator; ``"reject"`` drops them (reason ``glossy``). ``stats["estimators"]`` counts the kept
+    points per estimator (``probe``: Lambertian, ``gather``: the others)."""
     # Far from the origin Mitsuba's ray offsets grow with |p| and bias the references (stress axis
     # units_and_offset): render such a scene in a scene-centred frame. Near the origin nothing changes.
     far = _reach(scene) > FAR_FROM_ORIGIN
@@ -73,7 +78,7 @@ def query_ground_truth(scene: Scene, queries: np.ndarray, settings: ReferenceSet
     weights, group = selection_weights(settings.emitter_sampling, converted, scene, q[:, :3])
     est = estimate_irradiance(converted, q[:, :3], q[:, 3:6], target_rel_error=settings.target_rel_error,
                               min_spp=settings.min_spp, max_spp=settings.max_spp, seed=settings.seed,
-                              emitter_weights=weights, point_group=group)
+                              emitter_weights=weights, point_group=group, glossy=glossy)
     keep = np.asarray(est.valid, bool)
     # a point whose estimate is exactly zero may look into empty space (a flipped face, an exterior face):
     # drop it as "open" rather than keep a black reference (gi_bench.render.void)
@@ -84,6 +89,7 @@ def query_ground_truth(scene: Scene, queries: np.ndarray, settings: ReferenceSet
 
         open_[zero] = faces_void(converted.mi_scene, converted.to_local(q[zero, :3]), q[zero, 3:6])
     keep &= ~open_
+    gather = np.zeros(len(q), bool) if est.glossy is None else np.asarray(est.glossy, bool)
     irr, err = est.irradiance[keep], est.stderr[keep]
     spp = est.spp[keep].astype(np.uint32)
     rel = _relative_error(irr, err)
@@ -93,6 +99,7 @@ def query_ground_truth(scene: Scene, queries: np.ndarray, settings: ReferenceSet
         "queries_in": int(len(q)),
         "queries_kept": int(keep.sum()),
         "dropped": dropped,
+        "estimators": {"probe": int((keep & ~gather).sum()), "gather": int((keep & gather).sum())},
         "spp_total": int(est.spp.sum()),
         "spp_median": float(np.median(spp)) if len(spp) else 0.0,
         "spp_max": int(spp.max()) if len(spp) else 0,

@@ -32,7 +32,11 @@ see docs/references.md):
   ``diffuse`` BSDF (light prims do not reflect light). Area emitters are one-sided: black
   from behind. A light of zero radiance keeps its (black, occluding) surface, matching
   `gi_bench.points` where its surface is still there, but gets no emitter. Distant ->
-  ``directional`` emitter with ``irradiance = Light.irradiance()`` along local −Z.
+  ``directional`` emitter with ``irradiance = Light.irradiance()`` along local −Z. Dome ->
+  ``constant`` emitter of `Light.radiance()`, or ``envmap`` of the texture times it with
+  ``to_world`` the dome's rotation (Mitsuba's envmap follows the same OpenEXR lat-long
+  convention; tier tests in tests/render/test_dome_light.py). Mitsuba holds one environment:
+  a second dome is skipped (warned).
 
 Shading normals: meshes are built WITHOUT vertex normals by default, so Mitsuba shades with
 the geometric (face) normal from the winding. That is exact for our flat-shaded parts (which
@@ -405,10 +409,34 @@ def _light_to_world(mi: Any, light: Light, log: list[str]) -> Any:
 # --- conversion --------------------------------------------------------------------------------
 
 
+def _dome_emitter(mi: Any, light: Light, log: list[str]) -> Any:
+    """A dome light as Mitsuba's ``constant`` emitter, or ``envmap`` for a textured one. Mitsuba's envmap uses
+    the OpenEXR latitude-longitude convention of `Light` in its local frame (pole +Y, image centre along +Z;
+    checked by the textured-dome tier tests), so its ``to_world`` is the dome's rotation; the light's
+    radiance (intensity · 2^exposure · colour) multiplies the texels. None for a black dome (warned)."""
+    radiance = light.radiance()
+    if not np.isfinite(radiance).all():
+        raise UsageError(f"light {light.name!r} has non-finite radiance {tuple(radiance)}; fix the input scene")
+    radiance = np.maximum(radiance, 0.0)
+    if light.texture is None:
+        if float(radiance.max()) <= 0.0:
+            _warn(log, f"light {light.name!r}: dome light with zero radiance skipped")
+            return None
+        return mi.load_dict({"type": "constant", "radiance": _rgb(radiance)})
+    texels = np.asarray(light.texture, np.float64) * radiance
+    if float(texels.max(initial=0.0)) <= 0.0:
+        _warn(log, f"light {light.name!r}: dome light with a black texture skipped")
+        return None
+    rotation = np.eye(4)
+    rotation[:3, :3] = light.transform[:3, :3]
+    return mi.load_dict({"type": "envmap", "bitmap": mi.Bitmap(np.ascontiguousarray(texels, np.float32)),
+                         "to_world": mi.ScalarTransform4f(rotation.tolist())})
+
+
 def scene_origin(scene: Scene) -> np.ndarray:
     """[3] float64: the centre of the finite mesh vertices and light positions, rounded to whole metres."""
     pts = [m.vertices for m in scene.meshes if len(m.vertices)]
-    pts += [lt.position[None] for lt in scene.lights if lt.kind != "distant"]
+    pts += [lt.position[None] for lt in scene.lights if not lt.is_infinite]
     if not pts:
         return np.zeros(3)
     allp = np.concatenate([np.asarray(p, np.float64) for p in pts])
@@ -427,7 +455,7 @@ def _reach(scene: Scene) -> float:
         if v.size:
             reach = max(reach, float(v.max()))
     for lt in scene.lights:
-        if lt.kind != "distant" and np.isfinite(lt.position).all():
+        if not lt.is_infinite and np.isfinite(lt.position).all():
             reach = max(reach, float(np.abs(lt.position).max()))
     return reach
 
@@ -518,7 +546,15 @@ def to_mitsuba(scene: Scene, allow_dark: bool = False, vertex_normals: bool = Fa
     directional: list[Any] = []
     black = None
     light_emitters = 0
+    environment = None  # the one environment emitter Mitsuba allows: the first dome light
     for index, light in enumerate(scene.lights):
+        if light.kind == "dome":
+            if environment is not None:
+                _warn(log, f"light {light.name!r}: a second dome light is not supported (Mitsuba renders one "
+                           "environment); skipped")
+                continue
+            environment = _dome_emitter(mi, light, log)
+            continue
         if light.kind == "distant":
             e = light.irradiance()
             if not np.isfinite(e).all():
@@ -556,7 +592,8 @@ def to_mitsuba(scene: Scene, allow_dark: bool = False, vertex_normals: bool = Fa
         groups.append(ShapeGroup(name=name, kind="light", shape=shape, emission=radiance, light=index,
                                  vertices=world, faces=np.asarray(faces, np.int64)))
 
-    emitters = light_emitters + len(directional) + sum(1 for g in groups if g.kind == "emissive")
+    emitters = (light_emitters + len(directional) + sum(1 for g in groups if g.kind == "emissive")
+                + (environment is not None))
     if emitters == 0 and not allow_dark:
         raise UsageError("scene has no emitters (no light with positive radiance and no emissive mesh); "
                          "add a light or pass --allow-dark")
@@ -566,6 +603,8 @@ def to_mitsuba(scene: Scene, allow_dark: bool = False, vertex_normals: bool = Fa
         desc[g.name] = g.shape
     for k, e in enumerate(directional):
         desc[f"distant_{distant[k]}"] = e
+    if environment is not None:
+        desc["environment"] = environment
     mi_scene = mi.load_dict(desc)
 
     tri_in = scene.num_triangles
@@ -576,7 +615,8 @@ def to_mitsuba(scene: Scene, allow_dark: bool = False, vertex_normals: bool = Fa
         "bsdfs": len(bsdfs),
         "emitters": emitters,
         "emitters_by_kind": {"area_light": light_emitters, "directional": len(directional),
-                             "emissive_mesh": emitters - light_emitters - len(directional)},
+                             "environment": int(environment is not None),
+                             "emissive_mesh": emitters - light_emitters - len(directional) - (environment is not None)},
         "groups": {kind: sum(1 for g in groups if g.kind == kind)
                    for kind in ("diffuse", "glossy", "emissive", "light")},
         "triangles_in": tri_in,

@@ -8,20 +8,24 @@ every solid and wall, looking slightly down at the far part of the room or a pla
 - **raster**: one primary ray through the centre of every pixel (pinhole; ``Camera.fov_deg``
   is the vertical field of view; ``px`` counts columns from the left, ``py`` rows from the
   top; pixel (px, py) looks through film point ((px + 0.5) / W, (py + 0.5) / H)). Every hit
-  is classified (`PIXEL_CLASSES`): a hit on the front face of a Lambertian scene surface is a
+  is classified (`PIXEL_CLASSES`): a hit on the front face of a scene surface is a
   query candidate ``[x y z nx ny nz albedo_r albedo_g albedo_b]`` (the hit position, the
-  geometric normal of the face, the face's diffuse albedo), computed in float64 from the scene's
+  geometric normal of the face, the face's diffuse albedo: its diffuse colour on a glossy
+  surface too), computed in float64 from the scene's
   own triangles and rounded to float32 once, so the rows are the same bits on every machine
   (Mitsuba only proposes the triangles: `exact_primary_hits`); misses,
-  UsdLux light prims (they reflect nothing: not query points), back faces and non-Lambertian
-  (glossy) surfaces are not.
-- **ground truth**: `estimate_irradiance` on the candidates (the same probe-ray estimator and
-  settings as the scene's query points). Candidates it rejects (occluded, back-facing, black,
+  UsdLux light prims (they reflect nothing: not query points) and back faces are not; nor are
+  non-Lambertian (glossy) surfaces with ``lambertian_only`` (class ``non_lambertian``).
+- **ground truth**: `estimate_irradiance` on the candidates (the same estimators and
+  settings as the scene's query points: probe rays on Lambertian surfaces, the
+  BSDF-independent gather estimator on the others). Candidates it rejects (occluded, back-facing, black,
   missed) are dropped from the queries and counted, as in `gi_bench.render.ground_truth`.
 - **images** ([H, W, C] float32): ``beauty`` = ``albedo · E / π + emission`` at query pixels
   and ``emission`` elsewhere, where ``emission`` is the radiance the primary ray sees on the
   hit surface (emissive meshes and the front of light prims; one-sided, as in Mitsuba). The
-  shading is exact for Lambertian surfaces (``Lo = Le + ρ/π · E``); pixels of other classes
+  shading is exact for Lambertian surfaces (``Lo = Le + ρ/π · E``); on a glossy surface it is
+  the diffuse term only (the same shading a model's predicted irradiance gets; the
+  conventional image below shows the full BSDF); pixels of other classes
   carry only their emission (rejected candidates on black faces are thereby exact; occluded
   ones, which need a surface within 0.5 mm, are rare and counted). AOVs from the same primary
   hits (no second renderer pass): ``albedo``, ``normal`` (geometric, from the winding;
@@ -128,7 +132,7 @@ def _clearance(scene: Scene, p: np.ndarray) -> np.ndarray:
     for solid in scene.solids:
         best = np.minimum(best, _solid_distance(solid, p))
     for light in scene.lights:
-        if light.kind == "distant":
+        if light.is_infinite:
             continue
         extent = math.hypot(light.width, light.height) / 2 if light.kind == "rect" else light.radius
         best = np.minimum(best, np.linalg.norm(p - light.position, axis=1) - extent)
@@ -450,7 +454,10 @@ class _Hits:
     prim: np.ndarray | None = None  # [N] int, the triangle of the group (Mitsuba's prim_index; -1 miss)
 
 
-def _primary_hits(converted, origin: np.ndarray, dirs: np.ndarray) -> _Hits:
+def _primary_hits(converted, origin: np.ndarray, dirs: np.ndarray, near: float = 0.0,
+                  far: float = math.inf) -> _Hits:
+    """The first hits of rays origin + t·dirs with near <= t <= far (opaque values: one kernel for every
+    camera and clipping range)."""
     mi, dr, _ = load_mitsuba()
     scene = converted.mi_scene
 
@@ -460,7 +467,10 @@ def _primary_hits(converted, origin: np.ndarray, dirs: np.ndarray) -> _Hits:
     frame = np.asarray(getattr(converted, "origin", np.zeros(3)), np.float64)  # a scene-centred conversion's origin
     local = np.asarray(origin, np.float64) - frame
     o = mi.Point3f(*(dr.opaque(mi.Float, float(v)) for v in local))  # opaque: one kernel for all cameras
-    ray = mi.Ray3f(o, vec(mi.Vector3f, dirs))
+    d = vec(mi.Vector3f, dirs)
+    near_o = dr.opaque(mi.Float, float(near))
+    ray = mi.Ray3f(o + near_o * d, d)  # o + 0·d is o exactly: unclipped cameras trace as before
+    ray.maxt = dr.opaque(mi.Float, float(far - near) if math.isfinite(far) else float("inf"))
     si = scene.ray_intersect(ray)
     valid = si.is_valid()
     bsdf = si.bsdf()
@@ -476,7 +486,7 @@ def _primary_hits(converted, origin: np.ndarray, dirs: np.ndarray) -> _Hits:
 
     valid_np = np.asarray(valid.numpy(), bool)
     lobes = np.asarray(flags.numpy()).astype(np.int64) & int(mi.BSDFFlags.All)
-    hits = _Hits(valid=valid_np, t=np.asarray(si.t.numpy(), np.float64), p=comp(si.p) + frame, n=comp(si.n),
+    hits = _Hits(valid=valid_np, t=np.asarray(si.t.numpy(), np.float64) + near, p=comp(si.p) + frame, n=comp(si.n),
                  albedo=comp(albedo), emission=comp(emission), group=np.asarray(group.numpy(), np.int64),
                  lambertian=lobes == int(mi.BSDFFlags.DiffuseReflection),
                  prim=np.where(valid_np, np.asarray(si.prim_index.numpy()).astype(np.int64), -1))
@@ -553,8 +563,11 @@ def _group_lambertian(converted) -> np.ndarray:
     return np.array(out + [False], bool)
 
 
-def exact_primary_hits(converted, camera: Camera, width: int, height: int) -> tuple[_Hits, np.ndarray]:
-    """(hits, dirs) of the rays through the pixel centres, decided and computed in float64 (comment above)."""
+def exact_primary_hits(converted, camera: Camera, width: int, height: int,
+                       clip: tuple[float, float | None] | None = None) -> tuple[_Hits, np.ndarray]:
+    """(hits, dirs) of the rays through the pixel centres, decided and computed in float64 (comment above).
+    clip: (near, far) metres along each ray (far None: none); surfaces outside are not seen."""
+    near, far = (0.0, math.inf) if clip is None else (float(clip[0]), math.inf if clip[1] is None else float(clip[1]))
     dirs = pixel_directions(camera, width, height)
     _, right, up = camera_frame(camera)
     m = len(dirs)
@@ -565,7 +578,7 @@ def exact_primary_hits(converted, camera: Camera, width: int, height: int) -> tu
             rays.append(d / _length3(d)[:, None])
     k = len(rays)
     origin = np.asarray(camera.position, np.float64)
-    traced = _primary_hits(converted, origin, np.concatenate(rays))
+    traced = _primary_hits(converted, origin, np.concatenate(rays), near, far)
     key = np.where(traced.group >= 0, (traced.group << 32) | traced.prim, -1).reshape(k, m).T  # [M, K]
     # the distinct proposed triangles of each pixel
     skey = np.sort(key, axis=1)
@@ -578,6 +591,8 @@ def exact_primary_hits(converted, camera: Camera, width: int, height: int) -> tu
     t, u, v, det = ray_triangle(origin, dirs[pix], v0, v1, v2)
     tol = HIT_EDGE_TOLERANCE
     inside = (det != 0) & np.isfinite(t) & (t > 0) & (u >= -tol) & (v >= -tol) & (u + v <= 1.0 + tol)
+    if clip is not None:
+        inside &= (t >= near * (1.0 - 1e-9)) & (t <= far)
     # per pixel: containing candidates first, then the nearest, then the lowest (group, triangle)
     order = np.lexsort((ckey, np.where(inside, t, np.inf), ~inside, pix))
     head = np.ones(len(order), bool)
@@ -612,7 +627,7 @@ def exact_primary_hits(converted, camera: Camera, width: int, height: int) -> tu
     for gi in np.unique(g):
         sg = converted.groups[int(gi)]
         sel = g == gi
-        if sg.face_albedo is not None and lambertian[gi]:
+        if sg.face_albedo is not None and sg.kind != "light":
             albedo[sel] = np.asarray(sg.face_albedo, np.float64)[tri[sel]]
         elif sg.kind == "light":
             albedo[sel] = 0.0
@@ -678,14 +693,20 @@ def _derived_seed(seed: int, purpose: int) -> int:
                .generate_state(1, np.uint32)[0])
 
 
-def render_path_traced(converted, camera: Camera, width: int, height: int, spp: int, seed: int = 0
-                       ) -> tuple[np.ndarray, float]:
-    """([H, W, 3] float32, wall seconds) of ``mi.render`` (path, max_depth -1, independent, box filter)."""
+def render_path_traced(converted, camera: Camera, width: int, height: int, spp: int, seed: int = 0,
+                       clip: tuple[float, float | None] | None = None) -> tuple[np.ndarray, float]:
+    """([H, W, 3] float32, wall seconds) of ``mi.render`` (path, max_depth -1, independent, box filter).
+    clip: the sensor's (near_clip, far_clip) in metres (far None: Mitsuba's default); else Mitsuba's defaults."""
     mi, dr, _ = load_mitsuba()
     camera_frame(camera)  # validates
     frame = np.asarray(getattr(converted, "origin", np.zeros(3)), np.float64)  # scene-centred conversions
+    clipping = {}
+    if clip is not None:
+        clipping["near_clip"] = max(float(clip[0]), 1e-6)
+        if clip[1] is not None:
+            clipping["far_clip"] = float(clip[1])
     sensor = mi.load_dict({
-        "type": "perspective", "fov": float(camera.fov_deg), "fov_axis": "y",
+        "type": "perspective", "fov": float(camera.fov_deg), "fov_axis": "y", **clipping,
         "to_world": mi.ScalarTransform4f().look_at(origin=[float(v) for v in np.asarray(camera.position) - frame],
                                                    target=[float(v) for v in np.asarray(camera.target) - frame],
                                                    up=[float(v) for v in camera.up]),
@@ -706,7 +727,8 @@ def render_path_traced(converted, camera: Camera, width: int, height: int, spp: 
 def render_view(scene_or_converted, camera: Camera, width: int, height: int, *, view_id: str,
                 target_rel_error: float = 0.02, min_spp: int = 32, max_spp: int = 4096, seed: int = 0,
                 pt_spp: int = 64, emitter_sampling: str = DEFAULT_EMITTER_SAMPLING,
-                scene: Scene | None = None) -> ViewResult:
+                scene: Scene | None = None, lambertian_only: bool = False,
+                clip: tuple[float, float | None] | None = None) -> ViewResult:
     """Render one view: raster queries + ground truth, shaded image, AOVs, ``mi.render`` image.
 
     scene_or_converted: a `Scene` (converted here) or the `MitsubaScene` of `to_mitsuba`
@@ -716,6 +738,9 @@ def render_view(scene_or_converted, camera: Camera, width: int, height: int, *, 
         derived from `seed`.
     emitter_sampling, scene: the raster queries' emitter selection (`gi_bench.render.emitters`); ``room``
         needs the `Scene` (given as `scene_or_converted` or as `scene`), else it is ``power``.
+    lambertian_only: pixels on non-Lambertian surfaces are not query candidates (class ``non_lambertian``).
+    clip: (near, far) clipping range in metres along each primary ray (far None: unbounded), e.g. a USD
+        camera's ``clippingRange``: nearer and farther surfaces are not seen (raster and conventional image).
     """
     if not isinstance(view_id, str) or not _VIEW_ID_RE.match(view_id):
         raise ValueError(f"view_id must be a file-name-safe string ([A-Za-z0-9_.-], not starting with '.'), "
@@ -734,7 +759,7 @@ def render_view(scene_or_converted, camera: Camera, width: int, height: int, *, 
         converted = to_mitsuba(scene_or_converted, centre=needs_centring(scene_or_converted))
 
     t0 = time.perf_counter()
-    hits, dirs = exact_primary_hits(converted, camera, width, height)
+    hits, dirs = exact_primary_hits(converted, camera, width, height, clip)
     raster_seconds = time.perf_counter() - t0
 
     m = width * height
@@ -742,7 +767,8 @@ def render_view(scene_or_converted, camera: Camera, width: int, height: int, *, 
     cls = np.full(m, PIXEL_MISS, np.uint8)
     facing = _dot3(hits.n, dirs) < 0.0
     cls[hits.valid] = PIXEL_QUERY
-    cls[hits.valid & ~hits.lambertian] = PIXEL_NON_LAMBERTIAN
+    if lambertian_only:
+        cls[hits.valid & ~hits.lambertian] = PIXEL_NON_LAMBERTIAN
     cls[hits.valid & ~facing] = PIXEL_BACK_FACE
     cls[hits.valid & is_light] = PIXEL_LIGHT
     cand = np.flatnonzero(cls == PIXEL_QUERY)
@@ -754,7 +780,7 @@ def render_view(scene_or_converted, camera: Camera, width: int, height: int, *, 
         weights, group = selection_weights(emitter_sampling, converted, scene, q_p)
         est = estimate_irradiance(converted, q_p, q_n, target_rel_error=target_rel_error,
                                   min_spp=min_spp, max_spp=max_spp, seed=seed, emitter_weights=weights,
-                                  point_group=group)
+                                  point_group=group, glossy="reject" if lambertian_only else "estimate")
     keep_local = np.asarray(est.valid, bool) if est is not None else np.zeros(0, bool)
     cls[cand[~keep_local]] = PIXEL_REJECTED
     kept = cand[keep_local]
@@ -789,7 +815,7 @@ def render_view(scene_or_converted, camera: Camera, width: int, height: int, *, 
     }
 
     pt_seed = _derived_seed(seed, 1)
-    pt_image, pt_seconds = (render_path_traced(converted, camera, width, height, pt_spp, pt_seed)
+    pt_image, pt_seconds = (render_path_traced(converted, camera, width, height, pt_spp, pt_seed, clip)
                             if pt_spp > 0 else (None, 0.0))
 
     ys, xs = np.divmod(kept, width)
@@ -797,7 +823,8 @@ def render_view(scene_or_converted, camera: Camera, width: int, height: int, *, 
     rejected = {name: int((reject_reason == code).sum()) for code, name in enumerate(REJECT_REASONS) if code}
     counts = {"pixels": m, "hits": int(hits.valid.sum()),
               **{f"pixels_{name}": int((cls == code).sum()) for code, name in enumerate(PIXEL_CLASSES)},
-              "query_candidates": int(len(cand)), "queries": int(len(kept)), "rejected": rejected}
+              "query_candidates": int(len(cand)), "queries": int(len(kept)),
+              "queries_gather": int((~hits.lambertian[kept]).sum()), "rejected": rejected}
     rel = np.asarray(est.rel_error[keep_local], np.float64) if est is not None else np.zeros(0)
     stats = {
         "estimator": {"target_rel_error": float(target_rel_error), "min_spp": int(min_spp), "max_spp": int(max_spp),

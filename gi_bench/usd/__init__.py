@@ -4,10 +4,13 @@
 """
 
 from gi_bench.usd.reader import UsdReadWarning, read_usd
+from gi_bench.usd.subdivision import DEFAULT_SUBDIVISION_LEVEL, MAX_SUBDIVISION_LEVEL
 from gi_bench.usd.validate import ValidationMessage, run_validators, validate_stage
 from gi_bench.usd.writer import write_usd
 
 __all__ = [
+    "DEFAULT_SUBDIVISION_LEVEL",
+    "MAX_SUBDIVISION_LEVEL",
     "UsdReadWarning",
     "ValidationMessage",
     "read_usd",

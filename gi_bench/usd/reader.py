@@ -7,6 +7,19 @@ What is read, and how:
   at its own transform). Prims that are inactive, invisible or of purpose guide/proxy are
   skipped (render purpose view), with a warning for the last two. An attribute or xform
   with time samples but no default value is read at its earliest sample (warned).
+- UsdGeom.PointInstancer: every shown instance (``invisibleIds`` and inactive ids left out)
+  of its ``prototypes`` contributes the meshes of the prototype's subtree, at
+  ``instancer world · translate(position) · rotate(orientation) · scale · prototype root's
+  own transform · the mesh's transform below the root`` (``orientationsf`` preferred to the
+  half-precision ``orientations``; quaternions normalised; velocities ignored: the default
+  time). Nested PointInstancers inside prototypes are expanded the same way; a prototype's
+  meshes are read once (materials bound inside it included) and placed per instance, and
+  a mesh instance is named after its prototype mesh (made unique). Prototypes, and
+  everything below an instancer, are not read as stand-alone geometry; an invisible
+  prototype root hides its instances (its ancestors' visibility does not). Lights in
+  prototypes are not read (one warning per instancer); positions, orientations, scales or
+  ids whose count differs from ``protoIndices``, out-of-range ``protoIndices`` and missing
+  prototypes are warned and the affected attribute or instances skipped.
 - Frame: every position goes through the prim's world transform at the default time code,
   then the stage's up axis (Y up -> Z up by ``(x, y, z) -> (x, -z, y)``) and
   ``metersPerUnit`` (scaled to metres). Normals go through the inverse transpose. A
@@ -14,7 +27,21 @@ What is read, and how:
 - UsdGeom.Mesh polygons are triangulated as fans ``(v0, vk, vk+1)`` around their first
   vertex, which is exact for convex (and star-shaped from v0) polygons only; faces with
   fewer than 3 vertices and ``holeIndices`` faces are dropped (with a warning).
-  ``subdivisionScheme`` other than ``none`` is read as its control cage (with a warning).
+- Subdivision surfaces (``subdivisionScheme`` catmullClark, loop or bilinear) are refined
+  ``subdivision_level`` times (`read_usd`'s keyword, default ``DEFAULT_SUBDIVISION_LEVEL``
+  = 2: 16x the cage's faces; 0 reads the control cage) by `gi_bench.usd.subdivision`
+  (uniform refinement with OpenSubdiv's rules: creases and corners with their sharpness,
+  ``interpolateBoundary`` edgeAndCorner or edgeOnly, hole faces refined with the surface
+  and then cut out, non-manifold edges sharp), then triangulated. Primvars follow the
+  refinement (vertex: the smooth rules; varying and faceVarying: linearly inside each
+  face; uniform and GeomSubset membership: inherited from the cage face); authored normals
+  are not used (the USD spec: a subdivision surface defines its own), the refined mesh gets
+  smooth area-weighted vertex normals. Warned: interpolateBoundary ``none`` (refined as
+  edgeAndCorner), triangleSubdivisionRule ``smooth`` (the catmullClark rule used),
+  non-triangles of a loop mesh (fan-triangulated first), malformed creases or corners
+  (ignored), faces repeating a vertex (left out), an indexed faceVarying primvar without
+  ``faceVaryingLinearInterpolation = all`` (interpolated linearly), an unknown scheme (its
+  cage read).
 - Normals: ``primvars:normals`` (preferred, indexed allowed) or ``normals`` with any
   interpolation. Vertex/varying/constant normals keep the vertex layout; faceVarying and
   uniform normals unweld the mesh into one vertex per face corner; without normals the
@@ -22,11 +49,13 @@ What is read, and how:
   winding is the truth for the front side: a vertex normal opposite to its faces'
   area-weighted normal is flipped, and faces whose corners still disagree get their own
   vertices with the flat normal (the scene.py rule).
-- Materials: the bound material (UsdShade.MaterialBindingAPI.ComputeBoundMaterial,
-  GeomSubset bindings split a mesh into one Mesh per material) and its universal-context
-  UsdPreviewSurface. ``diffuseColor`` may be a value, a ``UsdPrimvarReader_float3`` (the
-  named primvar, any interpolation) or a ``UsdUVTexture`` (loaded with Pillow through the
-  asset resolver, so relative to the layer that authored ``inputs:file`` and inside .usdz
+- Materials: the bound material for the ``full`` purpose, as a renderer computes it, falling
+  back to the all-purpose binding (UsdShade.MaterialBindingAPI.ComputeBoundMaterial; a
+  ``preview``-only binding is ignored; GeomSubset bindings split a mesh into one Mesh per
+  material) and its universal-context UsdPreviewSurface. ``diffuseColor`` may be a value, a
+  ``UsdPrimvarReader_float3`` (the named primvar, any interpolation) or a ``UsdUVTexture``
+  (OpenEXR and Radiance .hdr through `gi_bench.usd.images`, read as linear; other formats with
+  Pillow; through the asset resolver, so relative to the layer that authored ``inputs:file`` and inside .usdz
   packages; scale/bias; sRGB decoded when ``sourceColorSpace`` is sRGB, or auto with 8-bit
   data; wrap repeat/clamp/mirror/black; st from a ``UsdPrimvarReader_float2``, optionally
   through ``UsdTransform2d``; an unconnected st samples at its constant value, warned). A
@@ -39,11 +68,22 @@ What is read, and how:
   ``specularColor``) reads as ``roughness = metallic = None``. Emission, roughness and
   metallic are per material; a textured one is reduced to the texture mean (warned).
   No material: ``displayColor`` is the albedo; neither: grey 0.5 (warned).
-- Lights: UsdLux Rect/Disk/Sphere/DistantLight. ``Light.transform`` is the rigid part of
-  the world transform; its scale goes into width/height/radius (a non-uniform scale or a
-  shear is warned). Radiance follows the UsdLux rule, so a non-normalized light keeps its
-  radiance and a normalized one divides by its world-space area.
-- Cameras: UsdGeom.Camera (perspective) -> scene.Camera.
+- Lights: UsdLux Rect/Disk/Sphere/Distant/DomeLight and DomeLight_1. ``Light.transform`` is the
+  rigid part of the world transform; its scale goes into width/height/radius (a non-uniform
+  scale or a shear is warned). Radiance follows the UsdLux rule, so a non-normalized light
+  keeps its radiance and a normalized one divides by its world-space area. A dome's radiance is
+  ``intensity · 2^exposure · color`` times its ``inputs:texture:file`` when one is given
+  (``latlong`` or ``automatic`` format: OpenEXR, Radiance .hdr, or 8-bit images sRGB-decoded;
+  another format, a missing or unreadable file: a constant dome, warned), in the OpenEXR
+  latitude-longitude convention of `gi_bench.scene.Light`. Orientation as UsdLux says: a
+  DomeLight's top pole is its local +Y; a DomeLight_1 is first turned +90° about X (Y to Z)
+  when ``poleAxis`` is ``Z``, or ``scene`` (the fallback) on a Z-up stage; then its world
+  transform (and the stage's up-axis conversion) applies. Mitsuba renders one environment, so
+  a second dome is skipped by the conversion (warned).
+- Cameras: UsdGeom.Camera (perspective) -> scene.Camera (pinhole: position, view axis, up, the
+  vertical field of view 2·atan(verticalAperture / 2·focalLength)); per camera,
+  ``scene.metadata["stage_cameras"]`` keeps its prim, clipping range in metres and aperture
+  aspect ratio for the views (fStop depth of field is warned).
 
 Everything skipped or approximated produces a warning ``"<prim path>: <what>"``, emitted
 as `UsdReadWarning` and collected in ``scene.metadata["reader_warnings"]``. Files written
@@ -54,6 +94,7 @@ vertex layout untouched.
 
 from __future__ import annotations
 
+import hashlib
 import io
 import json
 import math
@@ -67,6 +108,17 @@ import numpy as np
 
 from gi_bench.errors import UsageError
 from gi_bench.scene import Ball, Box, Camera, Cylinder, Light, Material, Mesh, Opening, Room, Scene
+from gi_bench.usd import images
+from gi_bench.usd.subdivision import (
+    BOUNDARY_RULES,
+    DEFAULT_SUBDIVISION_LEVEL,
+    MAX_SUBDIVISION_LEVEL,
+    SCHEMES,
+    Refinement,
+    degenerate_faces,
+    refine,
+    vertex_normals,
+)
 from gi_bench.usd.writer import SCENE_KEY, unique_name
 
 try:
@@ -89,15 +141,22 @@ _PS_METALLIC = 0.0
 _Y_TO_Z = np.array([[1.0, 0.0, 0.0], [0.0, 0.0, -1.0], [0.0, 1.0, 0.0]])
 
 
-def read_usd(path: str | Path) -> Scene:
+def read_usd(path: str | Path, subdivision_level: int = DEFAULT_SUBDIVISION_LEVEL) -> Scene:
     """Read a USD stage into a `Scene` (see the module docstring for every rule).
+
+    ``subdivision_level``: how many times meshes with a ``subdivisionScheme`` (catmullClark,
+    loop, bilinear) are refined before triangulation; 0 reads their control cages.
 
     Raises `UsageError` (one line naming the file, the problem and the fix) for a missing
     file, a directory, or a file that is not USD or is corrupt.
     """
     path = Path(path)
+    if (isinstance(subdivision_level, bool) or not isinstance(subdivision_level, (int, np.integer))
+            or not 0 <= subdivision_level <= MAX_SUBDIVISION_LEVEL):
+        raise UsageError(f"subdivision level must be an integer in [0, {MAX_SUBDIVISION_LEVEL}], got "
+                         f"{subdivision_level!r}; pass e.g. {DEFAULT_SUBDIVISION_LEVEL} (0 reads the control cages)")
     stage = open_stage(path)
-    reader = _Reader(stage, path)
+    reader = _Reader(stage, path, int(subdivision_level))
     try:
         return reader.read()
     except Tf.ErrorException as exc:
@@ -247,8 +306,16 @@ class _Image:
 
 
 def _load_image(source: Any) -> _Image:
+    """Texture pixels of a byte stream: OpenEXR and Radiance .hdr (`gi_bench.usd.images`, linear float, reported
+    as 32 bits so that ``auto`` reads them raw), else whatever Pillow reads."""
     from PIL import Image
 
+    data = source.getvalue() if isinstance(source, io.BytesIO) else None
+    if data is not None and (images.is_exr(data) or images.is_rgbe(data)):
+        arr = images.read_exr_bytes(data) if images.is_exr(data) else images.read_rgbe_bytes(data)
+        out = np.ones(arr.shape[:2] + (4,), np.float32)
+        out[:, :, :arr.shape[2]] = arr
+        return _Image(out, 32)
     with Image.open(source) as im:
         im.load()
         mode = im.mode
@@ -338,15 +405,18 @@ class _MeshContext:
     corners: np.ndarray       # [T, 3] triangle corners (indices into fvi)
     tri_poly: np.ndarray      # [T] polygon of each triangle
     num_points: int
+    # a subdivision surface: counts..num_points are the refined mesh's, primvars are the cage's
+    refinement: Refinement | None = None
 
     def expected_count(self, interp: str) -> int | None:
         """How many values a primvar of interpolation `interp` needs on this mesh (None: unknown)."""
+        r = self.refinement
         return {
             UsdGeom.Tokens.constant: 1,
-            UsdGeom.Tokens.uniform: len(self.counts),
-            UsdGeom.Tokens.vertex: self.num_points,
-            UsdGeom.Tokens.varying: self.num_points,
-            UsdGeom.Tokens.faceVarying: len(self.fvi),
+            UsdGeom.Tokens.uniform: len(self.counts) if r is None else r.cage_faces,
+            UsdGeom.Tokens.vertex: self.num_points if r is None else r.cage_points,
+            UsdGeom.Tokens.varying: self.num_points if r is None else r.cage_points,
+            UsdGeom.Tokens.faceVarying: len(self.fvi) if r is None else r.cage_corners,
         }.get(interp)
 
 
@@ -471,15 +541,52 @@ class _TextureSource(_Source):
 
 
 @dataclass
+class _Piece:
+    """A mesh of a PointInstancer prototype, in its own frame, to be placed once per instance."""
+
+    name: str    # base mesh name (made unique per instance)
+    source: str  # the prototype mesh prim
+    mesh: Mesh
+    _flipped: np.ndarray | None = None
+
+    def flipped_faces(self) -> np.ndarray:
+        """The faces with the opposite winding (for mirroring instance transforms), computed once."""
+        if self._flipped is None:
+            self._flipped = np.ascontiguousarray(self.mesh.faces[:, [0, 2, 1]])
+        return self._flipped
+
+
+def _quaternion_matrices(q: np.ndarray) -> np.ndarray:
+    """[N, 3, 3] rotations of [N, 4] quaternions stored (i, j, k, real) as OpenUSD's arrays hold them; normalised
+    first (half-precision ones rarely are); a zero quaternion is the identity."""
+    length = np.linalg.norm(q, axis=1, keepdims=True)
+    q = np.where(length > 0, q / np.where(length > 0, length, 1.0), np.array([0.0, 0.0, 0.0, 1.0]))
+    x, y, z, w = q[:, 0], q[:, 1], q[:, 2], q[:, 3]
+    return np.stack([
+        np.stack([1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)], axis=1),
+        np.stack([2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)], axis=1),
+        np.stack([2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)], axis=1),
+    ], axis=1)
+
+
+@dataclass
 class _MaterialInfo:
     name: str                 # key in scene.materials
     diffuse: _Source
 
 
 class _Reader:
-    def __init__(self, stage: Usd.Stage, path: Path) -> None:
+    def __init__(self, stage: Usd.Stage, path: Path, subdivision_level: int = DEFAULT_SUBDIVISION_LEVEL) -> None:
         self.stage = stage
         self.path = path
+        self.subdivision_level = subdivision_level
+        self.refinements: dict[tuple, Refinement] = {}
+        # PointInstancers: prototype paths (not read stand-alone), each prototype's meshes and lights, read once;
+        # while a prototype is read, its meshes go to `capture` instead of the scene
+        self.prototype_roots: set[str] = set()
+        self.prototype_content: dict[str, list[tuple[np.ndarray, _Piece]]] = {}
+        self.prototype_lights: dict[str, list[str]] = {}
+        self.capture: list[_Piece] | None = None
         self.time = Usd.TimeCode.Default()
         self.xf_cache = UsdGeom.XformCache(self.time)
         self.xf_cache_early: UsdGeom.XformCache | None = None
@@ -493,6 +600,7 @@ class _Reader:
         self.mesh_names: set[str] = set()
         self.light_names: set[str] = set()
         self.camera_names: set[str] = set()
+        self.stage_cameras: dict[str, dict] = {}  # per read camera: prim, clipping range (m), aperture aspect
         self.mesh_sources: dict[str, str] = {}
         self.default_material: str | None = None
         self.current_prim = "/"  # the prim being read, named in errors
@@ -555,16 +663,20 @@ class _Reader:
         self.conversion = conv
 
         predicate = Usd.TraverseInstanceProxies(Usd.PrimDefaultPredicate)
+        self.prototype_roots = self._point_instancer_prototypes(predicate)
         it = iter(Usd.PrimRange.Stage(stage, predicate))
         for prim in it:
             self.current_prim = str(prim.GetPath())
+            if self.current_prim in self.prototype_roots:  # read through its PointInstancers
+                it.PruneChildren()
+                continue
             if self._skip_subtree(prim):
                 it.PruneChildren()
                 continue
             if prim.IsA(UsdGeom.Mesh):
                 self._read_mesh(prim)
             elif prim.IsA(UsdGeom.PointInstancer):
-                self.warn(str(prim.GetPath()), "PointInstancer is not supported; skipped it and its prototypes")
+                self._read_point_instancer(prim)  # its subtree (the prototypes, usually) is not read stand-alone
                 it.PruneChildren()
             elif prim.IsA(UsdGeom.Gprim):
                 self.warn(str(prim.GetPath()), f"{prim.GetTypeName()} is not supported (only UsdGeom.Mesh); skipped")
@@ -581,6 +693,7 @@ class _Reader:
         else:
             self.scene.metadata = {
                 "source_file": str(self.path),
+                "stage_cameras": dict(self.stage_cameras),
                 "source_up_axis": str(up),
                 "source_meters_per_unit": mpu,
                 "mesh_prims": dict(self.mesh_sources),
@@ -705,6 +818,14 @@ class _Reader:
             self.warn(ctx.path, f"primvar {name!r} has {len(values)} values for {interp} interpolation "
                                 f"(needs {expected}); ignored")
             return None
+        if ctx.refinement is not None and interp != UsdGeom.Tokens.constant:
+            if interp == UsdGeom.Tokens.faceVarying and pv.IsIndexed():
+                rule = UsdGeom.Mesh(ctx.prim).GetFaceVaryingLinearInterpolationAttr().Get()
+                if rule != UsdGeom.Tokens.all:
+                    self.warn(ctx.path, f"indexed faceVarying primvar {name!r} is interpolated linearly inside each "
+                                        f"face of the subdivision surface (faceVaryingLinearInterpolation {rule!r} "
+                                        "is not supported)")
+            values = ctx.refinement.primvar(values[:expected], interp)
         if interp == UsdGeom.Tokens.constant:
             return np.broadcast_to(values[0], (len(sel), width)).copy(), False
         if interp == UsdGeom.Tokens.uniform:
@@ -716,7 +837,9 @@ class _Reader:
 
     # -- meshes --
 
-    def _read_mesh(self, prim: Usd.Prim) -> None:
+    def _read_mesh(self, prim: Usd.Prim, xf: np.ndarray | None = None) -> None:
+        """Read one UsdGeom.Mesh into ``xf``'s frame (default: its world transform; a PointInstancer
+        prototype's meshes are read relative to the prototype's root)."""
         path = str(prim.GetPath())
         mesh = UsdGeom.Mesh(prim)
         points = self._get(mesh.GetPointsAttr(), "points", path)
@@ -749,21 +872,25 @@ class _Reader:
             keep &= ~bad_poly
             self.warn(path, f"{int((~finite).sum())} points are not finite; {int(bad_poly.sum())} faces "
                             "using them dropped")
+        valid = keep.copy()  # a subdivision surface is refined over these faces, holes cut out afterwards
         holes = mesh.GetHoleIndicesAttr().Get(self.time)
         if holes is not None and len(holes):
             holes = np.asarray(holes, np.int64)
             holes = holes[(holes >= 0) & (holes < len(counts))]
             keep[holes] = False
             self.warn(path, f"{len(holes)} hole faces (holeIndices) dropped")
-        scheme = mesh.GetSubdivisionSchemeAttr().Get()
-        if scheme != UsdGeom.Tokens.none:
-            self.warn(path, f"subdivisionScheme {scheme!r}: read the control cage without subdivision")
+        cage_faces = len(counts)
+        refinement = self._refinement(mesh, path, counts, fvi, len(points), valid)
+        if refinement is not None:  # the refined mesh replaces the cage; each face shares its cage face's fate
+            points = refinement.points(points)
+            keep = keep[refinement.parent]
+            counts, fvi = refinement.counts, refinement.fvi
         corners, tri_poly = fan_triangulate(counts, keep)
         if len(corners) == 0:
             self.warn(path, "mesh has no triangles after dropping invalid faces; skipped")
             return
 
-        xf = self.world(prim)
+        xf = self.world(prim) if xf is None else xf
         if not np.isfinite(xf).all():
             self.warn(path, "world transform is not finite (NaN or infinite xformOp values); skipped")
             return
@@ -783,8 +910,13 @@ class _Reader:
             return
 
         ctx = _MeshContext(prim=prim, path=path, counts=counts, fvi=fvi, corners=corners,
-                           tri_poly=tri_poly, num_points=len(points))
-        normals, interp = self._mesh_normals(mesh, ctx)
+                           tri_poly=tri_poly, num_points=len(points), refinement=refinement)
+        if refinement is None:
+            normals, interp = self._mesh_normals(mesh, ctx)
+        else:  # a subdivision surface defines its own normals (the USD spec: authored ones are not used)
+            normals = vertex_normals(points, counts[keep], fvi[np.repeat(keep, counts)])
+            normals = -normals if left else normals  # the front of a leftHanded mesh winds clockwise
+            interp = UsdGeom.Tokens.vertex
         normal_xf = None if identity else np.linalg.inv(a3).T
 
         def xform_normals(n: np.ndarray) -> np.ndarray:
@@ -818,8 +950,8 @@ class _Reader:
             vnormals = _normalize(poly_n)[np.repeat(np.arange(len(counts)), counts)].astype(np.float32)
             unwelded = True
 
-        groups = self._material_groups(prim, path, len(counts))
-        tri_group = groups[0][tri_poly]
+        groups = self._material_groups(prim, path, cage_faces)
+        tri_group = groups[0][tri_poly if refinement is None else refinement.parent[tri_poly]]  # subsets: cage faces
         codes = np.unique(tri_group)
         dropped = bool((~keep).any())
         base_name = self._ours_str(prim, "gibench:name") or prim.GetName()
@@ -876,6 +1008,11 @@ class _Reader:
         if flipped or unwelded:
             self.warn(path, f"normals disagreed with the face winding: {flipped} vertex normals flipped, "
                             f"{unwelded} faces given flat normals")
+        if self.capture is not None:  # a PointInstancer prototype's mesh: named and placed per instance
+            self.capture.append(_Piece(name=name, source=path, mesh=Mesh(
+                name=name, vertices=verts, faces=faces, normals=normals, material=mat_name, face_albedo=face_albedo,
+                exposed=exposed, category=category, room=room)))
+            return
         unique = self._unique(name, self.mesh_names)
         self.mesh_sources[unique] = path
         self.scene.meshes.append(Mesh(name=unique, vertices=verts, faces=faces, normals=normals,
@@ -925,13 +1062,303 @@ class _Reader:
             self.warn(path, f"{what} outside {bound}; clipped")
         return clipped.astype(np.float32)
 
+    # -- subdivision surfaces --
+
+    def _refinement(self, mesh: UsdGeom.Mesh, path: str, counts: np.ndarray, fvi: np.ndarray, num_points: int,
+                    valid: np.ndarray) -> Refinement | None:
+        """The refinement of a subdivision surface at the reader's level; None to read the polygons as they are."""
+        scheme = str(mesh.GetSubdivisionSchemeAttr().Get())
+        if scheme == UsdGeom.Tokens.none:
+            return None
+        if not mesh.GetSubdivisionSchemeAttr().HasAuthoredValue() and self.subdivision_level > 0:
+            # many exporters never author it, so say so: the mesh may be meant as polygons
+            self.warn(path, "subdivisionScheme is not authored: refined as catmullClark, the USD fallback "
+                            "(author 'none' for a polygonal mesh, or pass --subdivision-level 0)")
+        if scheme not in SCHEMES:
+            self.warn(path, f"subdivisionScheme {scheme!r} is not supported ({', '.join(SCHEMES)} are); read the "
+                            "control cage")
+            return None
+        if self.subdivision_level == 0:
+            return None
+        boundary = str(mesh.GetInterpolateBoundaryAttr().Get(self.time))
+        if boundary not in BOUNDARY_RULES:
+            self.warn(path, f"interpolateBoundary {boundary!r} is not supported ({', '.join(BOUNDARY_RULES)} are); "
+                            "refined with edgeAndCorner")
+            boundary = "edgeAndCorner"
+        if scheme == "catmullClark" and mesh.GetTriangleSubdivisionRuleAttr().Get(self.time) == "smooth":
+            self.warn(path, "triangleSubdivisionRule 'smooth' is not supported; triangles refined with the "
+                            "catmullClark rule")
+        if scheme == "loop" and np.any(counts[valid] != 3):
+            self.warn(path, f"{int((counts[valid] != 3).sum())} faces of a loop mesh are not triangles; "
+                            "fan-triangulated before refining")
+        degenerate = degenerate_faces(counts, fvi) & valid
+        if degenerate.any():
+            self.warn(path, f"{int(degenerate.sum())} faces repeat a vertex at consecutive corners; left out of "
+                            "the subdivision surface")
+        creases = self._creases(mesh, path, num_points)
+        corners = self._corners(mesh, path, num_points)
+        digest = hashlib.blake2b(digest_size=16)
+        for part in (counts, fvi, valid, *(creases or ()), *(corners or ())):
+            digest.update(np.ascontiguousarray(part).tobytes())
+            digest.update(b"|")
+        key = (scheme, boundary, self.subdivision_level, num_points, digest.hexdigest())
+        if key not in self.refinements:  # instances and copies share one topology
+            self.refinements[key] = refine(counts, fvi, num_points, scheme, self.subdivision_level,
+                                           face_mask=valid, boundary=boundary, creases=creases, corners=corners)
+        return self.refinements[key]
+
+    def _creases(self, mesh: UsdGeom.Mesh, path: str, num_points: int) -> tuple[np.ndarray, np.ndarray] | None:
+        """Authored creases as (edges [K, 2], sharpness [K]); None when there are none or they are malformed."""
+        indices = mesh.GetCreaseIndicesAttr().Get(self.time)
+        if indices is None or len(indices) == 0:
+            return None
+        indices = np.asarray(indices, np.int64)
+        lengths = np.asarray(mesh.GetCreaseLengthsAttr().Get(self.time) or [], np.int64)
+        sharpness = np.asarray(mesh.GetCreaseSharpnessesAttr().Get(self.time) or [], np.float64)
+        n_edges = int(np.maximum(lengths - 1, 0).sum())
+        if (lengths < 2).any() or int(lengths.sum()) != len(indices) or len(sharpness) not in (len(lengths), n_edges):
+            self.warn(path, f"creases malformed ({len(indices)} creaseIndices, creaseLengths summing to "
+                            f"{int(lengths.sum())}, {len(sharpness)} creaseSharpnesses); creases ignored")
+            return None
+        if (indices < 0).any() or (indices >= num_points).any():
+            self.warn(path, "creaseIndices out of range; creases ignored")
+            return None
+        starts = np.cumsum(lengths) - lengths
+        # edge j of crease i joins indices[starts[i] + j] and the next one
+        crease = np.repeat(np.arange(len(lengths)), lengths - 1)
+        first = starts[crease] + (np.arange(n_edges) - np.repeat(np.cumsum(lengths - 1) - (lengths - 1), lengths - 1))
+        edges = np.stack([indices[first], indices[first + 1]], axis=1)
+        sharp = sharpness[crease] if len(sharpness) == len(lengths) and len(lengths) != n_edges else sharpness
+        return edges, sharp
+
+    def _corners(self, mesh: UsdGeom.Mesh, path: str, num_points: int) -> tuple[np.ndarray, np.ndarray] | None:
+        indices = mesh.GetCornerIndicesAttr().Get(self.time)
+        if indices is None or len(indices) == 0:
+            return None
+        indices = np.asarray(indices, np.int64)
+        sharpness = np.asarray(mesh.GetCornerSharpnessesAttr().Get(self.time) or [], np.float64)
+        if len(sharpness) != len(indices) or (indices < 0).any() or (indices >= num_points).any():
+            self.warn(path, f"corners malformed ({len(indices)} cornerIndices, {len(sharpness)} cornerSharpnesses, "
+                            f"for {num_points} points); corners ignored")
+            return None
+        return indices, sharpness
+
+    # -- point instancers --
+
+    def _point_instancer_prototypes(self, predicate: Any) -> set[str]:
+        """Paths of every PointInstancer's prototypes: they are read through their instancers only."""
+        found: set[str] = set()
+        for prim in Usd.PrimRange.Stage(self.stage, predicate):
+            if prim.IsA(UsdGeom.PointInstancer):
+                found.update(str(p) for p in UsdGeom.PointInstancer(prim).GetPrototypesRel().GetForwardedTargets())
+        return found
+
+    def _read_point_instancer(self, prim: Usd.Prim) -> None:
+        path = str(prim.GetPath())
+        world = self.world(prim)
+        if not np.isfinite(world).all():
+            self.warn(path, "world transform is not finite; PointInstancer skipped")
+            return
+        content = self._instancer_content(prim, frozenset())
+        self.current_prim = path
+        for xf, piece in content:
+            self._emit_instance(piece, world @ xf)
+
+    def _instancer_content(self, prim: Usd.Prim, stack: frozenset[str]) -> list[tuple[np.ndarray, _Piece]]:
+        """Every (transform into the instancer's frame, prototype mesh) of a PointInstancer, instance by instance."""
+        path = str(prim.GetPath())
+        xforms, proto_index, prototypes = self._instance_transforms(prim, path)
+        contents: dict[int, list[tuple[np.ndarray, _Piece]]] = {}
+        for p, proto in enumerate(prototypes):
+            if proto is None or not np.any(proto_index == p):
+                continue
+            contents[p] = self._prototype_content(proto, path, stack)
+            lights = self.prototype_lights.get(str(proto.GetPath()))
+            if lights:
+                self.warn(path, f"prototype {proto.GetPath()} holds {len(lights)} light(s) ({lights[0]}"
+                                f"{', ...' if len(lights) > 1 else ''}); lights in PointInstancer prototypes are "
+                                "not read")
+        out: list[tuple[np.ndarray, _Piece]] = []
+        for xf, p in zip(xforms, proto_index, strict=True):
+            out.extend((xf @ m, piece) for m, piece in contents.get(int(p), ()))
+        return out
+
+    def _instance_transforms(self, prim: Usd.Prim, path: str
+                             ) -> tuple[np.ndarray, np.ndarray, list[Usd.Prim | None]]:
+        """([N, 4, 4] column-vector transforms into the instancer's frame, [N] prototype index, prototypes)
+        of the instances that are shown (invisibleIds and inactive ids left out)."""
+        inst = UsdGeom.PointInstancer(prim)
+        empty = (np.zeros((0, 4, 4)), np.zeros(0, np.int64), [])
+        prototypes: list[Usd.Prim | None] = []
+        for target in inst.GetPrototypesRel().GetForwardedTargets():
+            proto = self.stage.GetPrimAtPath(target)
+            if not proto or not proto.IsValid():
+                self.warn(path, f"prototype {target} does not exist; its instances skipped")
+                proto = None
+            prototypes.append(proto)
+        indices = self._get(inst.GetProtoIndicesAttr(), "protoIndices", path)
+        if indices is None or len(indices) == 0:
+            self.warn(path, "PointInstancer has no protoIndices; nothing instanced")
+            return empty
+        index = np.asarray(indices, np.int64)
+        n = len(index)
+        positions = self._get(inst.GetPositionsAttr(), "positions", path)
+        if positions is None or len(positions) != n:
+            self.warn(path, f"{0 if positions is None else len(positions)} positions for {n} protoIndices; "
+                            "PointInstancer skipped")
+            return empty
+        shown = np.ones(n, bool)
+        bad = (index < 0) | (index >= len(prototypes))
+        if bad.any():
+            self.warn(path, f"{int(bad.sum())} protoIndices outside the {len(prototypes)} prototypes; those "
+                            "instances skipped")
+            shown &= ~bad
+        ids = self._get(inst.GetIdsAttr(), "ids", path)
+        if ids is not None and len(ids) != n:
+            self.warn(path, f"{len(ids)} ids for {n} instances; invisibleIds and inactive ids ignored")
+        else:
+            hidden = inst.GetInvisibleIdsAttr()
+            time = (Usd.TimeCode.EarliestTime() if hidden.Get(self.time) is None and hidden.GetNumTimeSamples()
+                    else self.time)
+            if time != self.time:
+                self.warn(path, "invisibleIds has only time samples; read its earliest sample")
+            mask = np.asarray(inst.ComputeMaskAtTime(time), bool)
+            if len(mask) == n:
+                shown &= mask
+        pos = np.asarray(positions, np.float64).reshape(n, 3)
+        rot = np.broadcast_to(np.eye(3), (n, 3, 3))
+        quats = None
+        full = inst.GetOrientationsfAttr() if hasattr(inst, "GetOrientationsfAttr") else None  # newer OpenUSD only
+        for attr, what in ((full, "orientationsf"), (inst.GetOrientationsAttr(), "orientations")):
+            if attr and attr.HasValue():  # orientationsf wins over the half-precision orientations
+                quats = self._get(attr, what, path)
+                if quats is not None and len(quats) != n:
+                    self.warn(path, f"{len(quats)} {what} for {n} instances; ignored")
+                    quats = None
+                break
+        if quats is not None and len(quats):
+            rot = _quaternion_matrices(np.asarray(quats, np.float64).reshape(n, 4))
+        scales = self._get(inst.GetScalesAttr(), "scales", path) if inst.GetScalesAttr().HasValue() else None
+        if scales is not None and len(scales) != n:
+            self.warn(path, f"{len(scales)} scales for {n} instances; ignored")
+            scales = None
+        linear = rot if scales is None else rot * np.asarray(scales, np.float64).reshape(n, 1, 3)
+        xforms = np.zeros((n, 4, 4))
+        xforms[:, :3, :3] = linear
+        xforms[:, :3, 3] = pos
+        xforms[:, 3, 3] = 1.0
+        # each prototype root's own transform is the most local part (UsdGeom's IncludeProtoXform)
+        proto_xf = [np.eye(4) if proto is None else self._local(proto) for proto in prototypes]
+        for p, local in enumerate(proto_xf):
+            sel = shown & (index == p)
+            if sel.any() and not np.array_equal(local, np.eye(4)):
+                xforms[sel] = xforms[sel] @ local
+        finite = np.isfinite(xforms).all(axis=(1, 2))
+        if not finite[shown].all():
+            self.warn(path, f"{int((~finite & shown).sum())} instance transforms are not finite; skipped")
+            shown &= finite
+        keep = np.nonzero(shown)[0]
+        return xforms[keep], index[keep], prototypes
+
+    def _local(self, prim: Usd.Prim) -> np.ndarray:
+        """[4, 4] column-vector local transform of a prim (its own xformOps)."""
+        cache = self.xf_cache
+        if self._has_sampled_only_xform(prim):
+            if self.xf_cache_early is None:
+                self.xf_cache_early = UsdGeom.XformCache(Usd.TimeCode.EarliestTime())
+            cache = self.xf_cache_early
+        m, _ = cache.GetLocalTransformation(prim)
+        return np.array(m, dtype=np.float64).T
+
+    def _relative(self, prim: Usd.Prim, root: Usd.Prim) -> np.ndarray:
+        """[4, 4] column-vector transform from a prim's frame to its ancestor ``root``'s (root's own ops excluded)."""
+        if prim == root:
+            return np.eye(4)
+        cache = self.xf_cache
+        if self._has_sampled_only_xform(prim):
+            self.warn(str(prim.GetPath()), "transform has only time samples; read at the earliest sample")
+            if self.xf_cache_early is None:
+                self.xf_cache_early = UsdGeom.XformCache(Usd.TimeCode.EarliestTime())
+            cache = self.xf_cache_early
+        m, _ = cache.ComputeRelativeTransform(prim, root)
+        return np.array(m, dtype=np.float64).T
+
+    def _prototype_content(self, root: Usd.Prim, instancer: str, stack: frozenset[str]
+                           ) -> list[tuple[np.ndarray, _Piece]]:
+        """The meshes of a prototype subtree as (transform into the root's frame, mesh in its own frame); nested
+        PointInstancers expanded. Read once per prototype and reused for each of its instances."""
+        key = str(root.GetPath())
+        if key in self.prototype_content:
+            return self.prototype_content[key]
+        if key in stack:
+            self.warn(instancer, f"prototype {key} instances itself (a cycle of PointInstancers); skipped")
+            return []
+        stack = stack | {key}
+        content: list[tuple[np.ndarray, _Piece]] = []
+        lights: list[str] = []
+        captured: list[_Piece] = []
+        outer, self.capture = self.capture, captured
+        try:
+            it = iter(Usd.PrimRange(root, Usd.TraverseInstanceProxies(Usd.PrimDefaultPredicate)))
+            for prim in it:
+                ppath = str(prim.GetPath())
+                self.current_prim = ppath
+                if self._skip_subtree(prim):
+                    it.PruneChildren()
+                    continue
+                if prim.IsA(UsdGeom.Mesh):
+                    before = len(captured)
+                    rel = self._relative(prim, root)
+                    self._read_mesh(prim, xf=rel)
+                    content.extend((np.eye(4), piece) for piece in captured[before:])
+                elif prim.IsA(UsdGeom.PointInstancer):
+                    rel = self._relative(prim, root)
+                    content.extend((rel @ m, piece) for m, piece in self._instancer_content(prim, stack))
+                    it.PruneChildren()
+                elif prim.IsA(UsdGeom.Gprim):
+                    self.warn(ppath, f"{prim.GetTypeName()} is not supported (only UsdGeom.Mesh); skipped")
+                elif prim.HasAPI(UsdLux.LightAPI):
+                    lights.append(ppath)
+        finally:
+            self.capture = outer
+        self.prototype_content[key] = content
+        self.prototype_lights[key] = lights
+        return content
+
+    def _emit_instance(self, piece: _Piece, xf: np.ndarray) -> None:
+        """One instance of a prototype mesh: its mesh through ``xf`` (the instance's world transform)."""
+        a3 = xf[:3, :3]
+        det = float(np.linalg.det(a3))
+        if not np.isfinite(xf).all() or det == 0.0:
+            self.warn(piece.source, "an instance's transform is singular or not finite; that instance skipped")
+            return
+        mesh = piece.mesh
+        verts = (mesh.vertices.astype(np.float64) @ a3.T + xf[:3, 3]).astype(np.float32)
+        if not np.isfinite(verts).all():
+            self.warn(piece.source, "points of an instance overflow float32 in metres; that instance skipped")
+            return
+        normals = _normalize(mesh.normals.astype(np.float64) @ np.linalg.inv(a3)).astype(np.float32)
+        faces = mesh.faces if det > 0 else piece.flipped_faces()
+        gram = a3.T @ a3
+        if not np.allclose(gram, np.eye(3) * gram[0, 0], rtol=0, atol=1e-9 * abs(gram[0, 0])):
+            # a non-uniform scale or shear can tilt a normal past its face's winding: the scene.py rule again
+            verts, faces, normals, flipped, unwelded = make_normals_agree(verts, faces, normals)
+            if flipped or unwelded:
+                self.warn(piece.source, f"normals of an instance disagreed with the face winding: {flipped} vertex "
+                                        f"normals flipped, {unwelded} faces given flat normals")
+        unique = self._unique(piece.name, self.mesh_names)
+        self.mesh_sources[unique] = piece.source
+        self.scene.meshes.append(Mesh(name=unique, vertices=verts, faces=faces, normals=normals,
+                                      material=mesh.material, face_albedo=mesh.face_albedo, exposed=mesh.exposed,
+                                      category=mesh.category, room=mesh.room))
+
     # -- materials --
 
     def _material_groups(self, prim: Usd.Prim, path: str, num_faces: int
                          ) -> tuple[np.ndarray, list[UsdShade.Material | None], list[str]]:
         """Per-polygon group code, the material of each code, and each code's subset name."""
         api = UsdShade.MaterialBindingAPI(prim)
-        bound, _ = api.ComputeBoundMaterial()
+        bound, _ = api.ComputeBoundMaterial(UsdShade.Tokens.full)  # falls back to all-purpose
         materials: list[UsdShade.Material | None] = [bound if bound else None]
         names = [""]
         codes = np.zeros(num_faces, np.int64)
@@ -942,7 +1369,7 @@ class _Reader:
             if subset.GetElementTypeAttr().Get() != UsdGeom.Tokens.face:
                 self.warn(spath, "GeomSubset element type is not 'face'; ignored")
                 continue
-            mat, _ = UsdShade.MaterialBindingAPI(subset.GetPrim()).ComputeBoundMaterial()
+            mat, _ = UsdShade.MaterialBindingAPI(subset.GetPrim()).ComputeBoundMaterial(UsdShade.Tokens.full)
             idx = np.asarray(subset.GetIndicesAttr().Get(self.time) or [], np.int64)
             bad = (idx < 0) | (idx >= num_faces)
             if bad.any():
@@ -1175,25 +1602,14 @@ class _Reader:
         if "<UDIM>" in value.path:
             self.warn(npath, f"UDIM texture {value.path!r} is not supported")
             return None
-        resolved = value.resolvedPath
-        if not resolved:
-            for spec in inp.GetAttr().GetPropertyStack(self.time):
-                if spec.HasDefaultValue():
-                    candidate = spec.layer.ComputeAbsolutePath(value.path)
-                    if candidate and Path(candidate).is_file():
-                        resolved = candidate
-                    break
+        resolved = self._resolve_asset(inp.GetAttr(), value)
         if not resolved:
             self.warn(npath, f"texture file {value.path!r} not found")
             return None
         cache_key = (resolved, color_space)
         if cache_key not in self.images:
             try:
-                # through the asset resolver, so textures inside .usdz packages load too
-                asset = Ar.GetResolver().OpenAsset(Ar.ResolvedPath(resolved))
-                if asset is None:
-                    raise OSError("the asset resolver cannot open it")
-                image = _load_image(io.BytesIO(asset.GetBuffer()))
+                image = self._open_image(resolved)
             except Exception as exc:  # Pillow raises many types for unreadable images
                 self.warn(npath, f"cannot load texture {resolved!r} ({type(exc).__name__}: {exc})")
                 self.images[cache_key] = None
@@ -1205,6 +1621,28 @@ class _Reader:
                 self.warn(npath, f"sourceColorSpace {color_space!r} unknown; read as raw")
             self.images[cache_key] = pixels
         return self.images[cache_key]
+
+    def _resolve_asset(self, attr: Usd.Attribute, value: Sdf.AssetPath) -> str | None:
+        """The resolved path of an asset-valued attribute's value, or None. Falls back to the path relative to
+        the layer that authored the value when the resolver gives nothing (e.g. a file that does not exist
+        under the resolver's search rules but does beside that layer)."""
+        resolved = value.resolvedPath
+        if not resolved:
+            for spec in attr.GetPropertyStack(self.time):
+                if spec.HasDefaultValue():
+                    candidate = spec.layer.ComputeAbsolutePath(value.path)
+                    if candidate and Path(candidate).is_file():
+                        resolved = candidate
+                    break
+        return resolved or None
+
+    @staticmethod
+    def _open_image(resolved: str) -> _Image:
+        # through the asset resolver, so images inside .usdz packages load too
+        asset = Ar.GetResolver().OpenAsset(Ar.ResolvedPath(resolved))
+        if asset is None:
+            raise OSError("the asset resolver cannot open it")
+        return _load_image(io.BytesIO(asset.GetBuffer()))
 
     # -- lights and cameras --
 
@@ -1234,11 +1672,11 @@ class _Reader:
     def _read_light(self, prim: Usd.Prim) -> None:
         path = str(prim.GetPath())
         kinds = ((UsdLux.RectLight, "rect"), (UsdLux.DiskLight, "disk"), (UsdLux.SphereLight, "sphere"),
-                 (UsdLux.DistantLight, "distant"))
+                 (UsdLux.DistantLight, "distant"), (UsdLux.DomeLight, "dome"), (UsdLux.DomeLight_1, "dome"))
         kind = next((k for schema, k in kinds if prim.IsA(schema)), None)
         if kind is None:
             self.warn(path, f"light type {prim.GetTypeName() or 'with LightAPI'} is not supported "
-                            "(Rect/Disk/Sphere/DistantLight are); skipped")
+                            "(Rect/Disk/Sphere/Distant/DomeLight are); skipped")
             return
         api = UsdLux.LightAPI(prim)
         intensity = _f32(api.GetIntensityAttr().Get(self.time))
@@ -1259,11 +1697,20 @@ class _Reader:
             if (cone is not None and cone < 180) or (focus and focus != 0) or (ies and ies.path):
                 self.warn(path, "light shaping (spot cone, focus, IES) is not supported; emitted unshaped")
 
-        rigid = self._rigid(self.world(prim), path, f"sizes use the {kind} light's local axis scales")
+        world = self.world(prim)
+        if kind == "dome":
+            world = world @ self._dome_pole_rotation(prim)
+        rigid = self._rigid(world, path, f"sizes use the {kind} light's local axis scales"
+                            if kind != "dome" else "the dome uses its rotation only")
         if rigid is None:
             self.warn(path, "world transform is singular (zero scale) or not finite; light skipped")
             return
         transform, scales = rigid
+        texture, texture_file = None, ""
+        if kind == "dome":
+            if np.linalg.det(world[:3, :3]) < 0:
+                self.warn(path, "mirrored dome transform; the environment is read without the mirror")
+            texture, texture_file = self._dome_texture(prim, path)
         width = height = 1.0
         radius = 0.5
         angle = 0.53
@@ -1281,7 +1728,7 @@ class _Reader:
             radius = _f32(sphere.GetRadiusAttr().Get(self.time)) * float(np.prod(scales)) ** (1.0 / 3.0)
             if sphere.GetTreatAsPointAttr().Get(self.time):
                 self.warn(path, "treatAsPoint is not supported; read as a sphere of its radius")
-        else:
+        elif kind == "distant":
             angle = _f32(UsdLux.DistantLight(prim).GetAngleAttr().Get(self.time))
         name = self._ours_str(prim, "gibench:name") or prim.GetName()
         room = -1
@@ -1292,7 +1739,60 @@ class _Reader:
             name=self._unique(name, self.light_names), kind=kind, transform=transform,
             color=tuple(float(c) for c in color), intensity=intensity, exposure=exposure,
             normalize=normalize, width=float(width), height=float(height), radius=float(radius),
-            angle=angle, room=room))
+            angle=angle, room=room, texture=texture, texture_file=texture_file))
+
+    def _dome_pole_rotation(self, prim: Usd.Prim) -> np.ndarray:
+        """[4, 4] the rotation a renderer applies to the dome itself before its transform (UsdLux): none for a
+        DomeLight (its top pole is local +Y); for a DomeLight_1, +90° about X (Y to Z) when ``poleAxis`` is
+        ``Z``, or ``scene`` on a Z-up stage."""
+        out = np.eye(4)
+        if not prim.IsA(UsdLux.DomeLight_1):
+            return out
+        pole = UsdLux.DomeLight_1(prim).GetPoleAxisAttr().Get(self.time) or "scene"
+        if pole == "scene":
+            pole = "Z" if UsdGeom.GetStageUpAxis(self.stage) == UsdGeom.Tokens.z else "Y"
+        if pole == "Z":
+            out[:3, :3] = [[1.0, 0.0, 0.0], [0.0, 0.0, -1.0], [0.0, 1.0, 0.0]]
+        elif pole != "Y":
+            self.warn(str(prim.GetPath()), f"poleAxis {pole!r} is not one of scene, Y, Z; read as Y")
+        return out
+
+    def _dome_texture(self, prim: Usd.Prim, path: str) -> tuple[np.ndarray | None, str]:
+        """(lat-long pixels [H, W, 3] linear, resolved file) of a dome's ``inputs:texture:file``; (None, "") for a
+        constant dome or, with a warning, for a texture that cannot be used."""
+        schema = UsdLux.DomeLight_1(prim) if prim.IsA(UsdLux.DomeLight_1) else UsdLux.DomeLight(prim)
+        attr = schema.GetTextureFileAttr()
+        value = attr.Get(self.time)
+        if not isinstance(value, Sdf.AssetPath) or not value.path:
+            return None, ""
+        fmt = schema.GetTextureFormatAttr().Get(self.time) or "automatic"
+        if fmt not in ("automatic", "latlong"):
+            self.warn(path, f"dome texture format {fmt!r} is not supported (latlong is); emitted as a constant "
+                            "dome of the light's colour")
+            return None, ""
+        resolved = self._resolve_asset(attr, value)
+        if not resolved:
+            self.warn(path, f"dome texture file {value.path!r} not found; emitted as a constant dome of the light's "
+                            "colour")
+            return None, ""
+        try:
+            image = self._open_image(resolved)
+        except Exception as exc:  # Pillow and the HDR readers raise many types for unreadable images
+            self.warn(path, f"cannot load dome texture {resolved!r} ({type(exc).__name__}: {exc}); emitted as a "
+                            "constant dome of the light's colour")
+            return None, ""
+        pixels = image.pixels[:, :, :3].astype(np.float32)
+        if image.bits == 8:
+            pixels = _srgb_to_linear(pixels).astype(np.float32)  # 8-bit images are sRGB-encoded
+        h, w = pixels.shape[:2]
+        if fmt == "automatic" and w != 2 * h:
+            self.warn(path, f"dome texture {value.path!r} is {w}x{h}, not 2:1; read as latitude-longitude")
+        bad = ~np.isfinite(pixels) | (pixels < 0)
+        if bad.any():
+            self.warn(path, f"dome texture {value.path!r}: {int(bad.any(axis=2).sum())} texel(s) negative or not "
+                            "finite; set to 0")
+            pixels = np.where(bad, 0.0, pixels).astype(np.float32)
+        return pixels, resolved
 
     def _read_camera(self, prim: Usd.Prim) -> None:
         path = str(prim.GetPath())
@@ -1313,7 +1813,23 @@ class _Reader:
         dist = cam.GetFocusDistanceAttr().Get(self.time)
         finite_dist = bool(dist) and math.isfinite(dist) and dist > 0
         dist = float(dist) * float(np.linalg.norm(xf[:3, 2])) if finite_dist else 1.0
+        name = self._unique(prim.GetName(), self.camera_names)
         self.scene.cameras.append(Camera(
-            name=self._unique(prim.GetName(), self.camera_names),
-            position=tuple(float(x) for x in pos), target=tuple(float(x) for x in pos + dist * forward),
+            name=name, position=tuple(float(x) for x in pos), target=tuple(float(x) for x in pos + dist * forward),
             up=tuple(float(x) for x in up), fov_deg=fov))
+        # what a view needs beyond a pinhole's frame: the clipping range (metres along the view axis, the
+        # transform's scale and the stage's units applied) and the aperture's aspect ratio
+        hap = float(cam.GetHorizontalApertureAttr().Get(self.time))
+        clip = cam.GetClippingRangeAttr().Get(self.time)
+        scale = float(np.linalg.norm(xf[:3, 2]))
+        near, far = (float(clip[0]) * scale, float(clip[1]) * scale) if clip is not None else (0.0, math.inf)
+        if not (0.0 <= near < far):
+            self.warn(path, f"clippingRange {tuple(clip)} is not 0 <= near < far; views from it are not clipped")
+            near, far = 0.0, math.inf
+        fstop = cam.GetFStopAttr().Get(self.time)
+        if fstop and float(fstop) > 0:
+            self.warn(path, f"fStop {float(fstop):g} (depth of field) is not supported; rendered as a pinhole")
+        if not focal > 0 or not vap > 0:
+            self.warn(path, "focalLength or verticalAperture is not positive; used a 60° vertical field of view")
+        self.stage_cameras[name] = {"prim": path, "near": near, "far": far if math.isfinite(far) else None,
+                                    "aspect": hap / vap if vap > 0 and hap > 0 else None}

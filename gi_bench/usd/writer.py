@@ -5,7 +5,7 @@ Layout of a written stage (upAxis Z, metersPerUnit 1, defaultPrim ``/World``)::
     /World                      Xform, kind component
       /Geometry/<mesh>          UsdGeom.Mesh, triangles, vertex normals, material bound
       /Looks/<material>         UsdShade.Material with a UsdPreviewSurface ("PreviewSurface")
-      /Lights/<light>           UsdLux Rect/Disk/Sphere/DistantLight, one xformOp:transform
+      /Lights/<light>           UsdLux Rect/Disk/Sphere/Distant/DomeLight, one xformOp:transform
       /Cameras/<camera>         UsdGeom.Camera (for viewers; the exact values are in the layer data)
 
 Conventions of the mapping:
@@ -20,6 +20,9 @@ Conventions of the mapping:
   ``specularColor = (0, 0, 0)``, ``roughness = 1``. A glossy one writes
   ``useSpecularWorkflow = 0`` with the roughness and metallic it sets.
 - ``emissiveColor`` is ``Material.emission`` (emitted radiance).
+- A dome light is a ``DomeLight`` (top pole local +Y, as `Light` defines it) whose textured map
+  is referenced by its source file (``Light.texture_file``, ``inputs:texture:format = latlong``),
+  not copied.
 - gi-bench data without a USD equivalent lives in the ``gibench:`` namespace: prims carry
   ``gibench:name`` (the original, unsanitised name), meshes ``gibench:category``,
   ``gibench:room`` and the per-face ``primvars:gibench:exposed``; materials ``gibench:key``
@@ -365,6 +368,7 @@ _LIGHT_SCHEMAS = {
     "disk": UsdLux.DiskLight,
     "sphere": UsdLux.SphereLight,
     "distant": UsdLux.DistantLight,
+    "dome": UsdLux.DomeLight,
 }
 
 
@@ -385,8 +389,14 @@ def _define_light(stage: Usd.Stage, prim_path: str, light: Light) -> None:
         usd_light.CreateHeightAttr().Set(float(light.height))
     elif light.kind in ("disk", "sphere"):
         usd_light.CreateRadiusAttr().Set(float(light.radius))
-    else:
+    elif light.kind == "distant":
         usd_light.CreateAngleAttr().Set(float(light.angle))
+    elif light.texture is not None:
+        if not light.texture_file:
+            raise ValueError(f"dome light {light.name!r} has a texture but no texture_file to reference; "
+                             "set Light.texture_file to the image it was read from")
+        usd_light.CreateTextureFileAttr().Set(Sdf.AssetPath(str(light.texture_file)))
+        usd_light.CreateTextureFormatAttr().Set(UsdLux.Tokens.latlong)
     if light.kind == "sphere":
         usd_light.CreateTreatAsPointAttr().Set(False)
     prim = usd_light.GetPrim()

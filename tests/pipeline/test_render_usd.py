@@ -292,15 +292,79 @@ def test_missing_and_corrupt_usd_fail_in_one_line(tmp_path, capsys):
         assert not (tmp_path / "out").exists()
 
 
-def test_glossy_surfaces_get_no_queries(tmp_path, capsys):
+def test_glossy_surfaces_get_queries_from_the_gather_estimator(tmp_path):
+    # the floor is a UsdPreviewSurface that authors only diffuseColor: roughness 0.5 by the specification
     usd = write_box_room(tmp_path / "glossy.usda", glossy_floor=True)
     out = tmp_path / "sampled"
-    assert main(["render", str(usd), "--out", str(out), "--num-queries", "300", *RENDER_FAST]) == 0
+    assert main(["render", str(usd), "--out", str(out), "--num-queries", "300", *RENDER_FAST, "--views", "1",
+                 "--resolution", "24x24", "--pt-spp", "0"]) == 0
+    meta = _meta(out)
+    est = meta["references"]["estimators"]
+    qid, values = read_queries(out / "queries.parquet")
+    sampled = len(qid) - meta["views"][0]["queries"]
+    on_floor = np.abs(values[:sampled, 2]) < 1e-6
+    # area-uniform over every mesh: the floor holds 12 of the room's 62 m² of surface
+    assert 0.1 < on_floor.mean() < 0.3, on_floor.mean()
+    np.testing.assert_allclose(values[:sampled][on_floor, 6:9], np.broadcast_to(WALL_ALBEDO, (on_floor.sum(), 3)),
+                               rtol=1e-6)  # the floor's diffuse colour
+    assert est["gather"] == int(on_floor.sum()) and est["probe"] == sampled - est["gather"]
+    assert meta["queries"]["surfaces"] == "all meshes" and meta["references"]["dropped"]["glossy"] == 0
+    view = json.loads((out / "views" / "view_00.json").read_text())
+    view_rows = values[sampled:]
+    assert view["counts"]["pixels_non_lambertian"] == 0
+    assert view["counts"]["queries_gather"] == int((np.abs(view_rows[:, 2]) < 1e-6).sum())
+    gt = read_ground_truth(out / "ground_truth.parquet")
+    assert np.isfinite(gt["irradiance"]).all() and (gt["irradiance"][:sampled][on_floor] > 0).all()
+
+
+def test_stage_cameras_make_the_first_views(tmp_path, capsys):
+    from pxr import Gf, Usd, UsdGeom
+
+    usd = write_box_room(tmp_path / "room.usda")
+    stage = Usd.Stage.Open(str(usd))
+    cam = UsdGeom.Camera.Define(stage, "/Room/Cameras/shot")
+    eye, target = Gf.Vec3d(0.6, 0.5, 1.4), Gf.Vec3d(3.0, 2.5, 0.8)
+    cam.AddTransformOp().Set(Gf.Matrix4d().SetLookAt(eye, target, Gf.Vec3d(0, 0, 1)).GetInverse())
+    cam.CreateFocalLengthAttr(20.0)
+    cam.CreateVerticalApertureAttr(20.955)
+    cam.CreateHorizontalApertureAttr(20.955)  # square aperture, a 32x24 resolution: warned
+    cam.CreateClippingRangeAttr(Gf.Vec2f(0.01, 3.0))
+    stage.Save()
+    out = tmp_path / "out"
+    assert main(["render", str(usd), "--out", str(out), "--num-queries", "100", *RENDER_FAST, "--views", "2",
+                 "--resolution", "32x24", "--pt-spp", "0"]) == 0
+    err = capsys.readouterr().err
+    assert "camera 'shot'" in err and "aspect ratio" in err
+    first = json.loads((out / "views" / "view_00.json").read_text())
+    second = json.loads((out / "views" / "view_01.json").read_text())
+    np.testing.assert_allclose(first["camera"]["position"], list(eye), atol=1e-6)
+    forward = np.subtract(first["camera"]["target"], first["camera"]["position"])
+    np.testing.assert_allclose(forward / np.linalg.norm(forward), np.subtract(target, eye) / np.linalg.norm(
+        np.subtract(target, eye)), atol=1e-6)
+    assert first["camera"]["fov_deg"] == pytest.approx(2 * np.degrees(np.arctan(20.955 / 40)), rel=1e-6)
+    assert first["camera"]["name"] == "shot" and second["camera"]["name"] != "shot"  # the second view is placed
+    # the clipping range: nothing farther than 3 m is seen in the closed room
+    assert first["counts"]["pixels_miss"] > 0 and second["counts"]["pixels_miss"] == 0
+    out2 = tmp_path / "placed"
+    assert main(["render", str(usd), "--out", str(out2), "--num-queries", "100", *RENDER_FAST, "--views", "1",
+                 "--resolution", "32x24", "--pt-spp", "0", "--no-stage-cameras"]) == 0
+    assert json.loads((out2 / "views" / "view_00.json").read_text())["camera"]["name"] != "shot"
+
+
+def test_lambertian_only_keeps_queries_off_glossy_surfaces(tmp_path, capsys):
+    usd = write_box_room(tmp_path / "glossy.usda", glossy_floor=True)
+    out = tmp_path / "sampled"
+    assert main(["render", str(usd), "--out", str(out), "--num-queries", "300", "--lambertian-only",
+                 *RENDER_FAST, "--views", "1", "--resolution", "24x24", "--pt-spp", "0"]) == 0
     _, values = read_queries(out / "queries.parquet")
-    assert (values[:, 2] > 1e-3).all()  # none on the glossy floor
+    view = json.loads((out / "views" / "view_00.json").read_text())
+    sampled = len(values) - view["counts"]["queries"]
+    assert (values[:sampled, 2] > 1e-3).all()  # none on the glossy floor
+    assert view["counts"]["queries_gather"] == 0
+    assert _meta(out)["references"]["estimators"]["gather"] == 0
     f = write_queries_file(tmp_path / "q.parquet")
     out2 = tmp_path / "from_file"
-    assert main(["render", str(usd), "--out", str(out2), "--queries", str(f), *RENDER_FAST]) == 0
+    assert main(["render", str(usd), "--out", str(out2), "--queries", str(f), "--lambertian-only", *RENDER_FAST]) == 0
     dropped = _meta(out2)["references"]["dropped"]
     assert dropped["glossy"] == 4 and _meta(out2)["queries"]["kept"] == len(ROOM_QUERIES) - 4
 

@@ -8,12 +8,13 @@ normals and albedos are known exactly. Camera tests use generated tiny/small sce
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 
 import numpy as np
 import pytest
-from helpers.scenes import LIGHT_RADIANCE, box_room, box_room_planes
+from helpers.scenes import ALBEDO, LIGHT_RADIANCE, box_room, box_room_planes
 from scipy.ndimage import uniform_filter
 
 from gi_bench.dataset.exr import read_exr
@@ -27,6 +28,7 @@ from gi_bench.render.views import (
     PIXEL_CLASSES,
     PIXEL_LIGHT,
     PIXEL_MISS,
+    PIXEL_NON_LAMBERTIAN,
     PIXEL_QUERY,
     SOLID_CLEARANCE,
     WALL_CLEARANCE,
@@ -159,6 +161,47 @@ def test_raster_on_known_surfaces():
     assert np.isfinite(r.irradiance).all() and (r.irradiance > 0).all() and (r.spp >= 8).all()
     shaded = alb * r.irradiance / math.pi
     np.testing.assert_allclose(r.beauty[r.py, r.px], shaded, rtol=1e-5)
+
+
+def test_glossy_pixels_are_queries_of_the_gather_estimator():
+    glossy = box_room()
+    glossy.materials["floor"] = dataclasses.replace(glossy.materials["floor"], roughness=0.5, metallic=0.0)
+    settings = dict(target_rel_error=0.1, min_spp=32, max_spp=128, pt_spp=0, seed=3)
+    r = render_view(glossy, CAMERA, W, H, view_id="glossy", **settings)
+    only = render_view(glossy, CAMERA, W, H, view_id="lambertian_only", lambertian_only=True, **settings)
+    plain = render_view(box_room(), CAMERA, W, H, view_id="plain", **settings)
+    floor_px = only.pixel_class == PIXEL_NON_LAMBERTIAN
+    assert floor_px.sum() > 50 and r.counts["pixels_non_lambertian"] == 0
+    # the glossy floor's pixels are query pixels, estimated by the gather estimator, with the floor's diffuse colour
+    assert (r.pixel_class[floor_px] == PIXEL_QUERY).all()
+    assert r.counts["queries_gather"] == int(floor_px.sum()) and only.counts["queries_gather"] == 0
+    assert r.counts["queries"] == only.counts["queries"] + int(floor_px.sum())
+    on_floor = floor_px[r.py, r.px]
+    np.testing.assert_allclose(r.queries[on_floor, 6:9], np.tile(ALBEDO["floor"], (on_floor.sum(), 1)), atol=1e-6)
+    np.testing.assert_allclose(r.beauty[r.py, r.px], r.queries[:, 6:9] * r.irradiance / math.pi, rtol=1e-5)
+    # irradiance does not depend on the floor's BSDF at the point; the room's light does, a little, through the
+    # light the floor reflects onto walls and back: the floor's mean agrees with the Lambertian floor's within 10 %
+    plain_on_floor = floor_px[plain.py, plain.px]
+    np.testing.assert_allclose(r.irradiance[on_floor].mean(0), plain.irradiance[plain_on_floor].mean(0), rtol=0.1)
+
+
+def test_clipping_range_hides_nearer_and_farther_surfaces():
+    settings = dict(target_rel_error=0.3, min_spp=8, max_spp=16, pt_spp=0)
+    full = render_view(box_room(), CAMERA, W, H, view_id="full", **settings)
+    depth = full.layers["depth"]
+    assert (full.pixel_class == PIXEL_MISS).sum() == 0  # a closed room
+    far = render_view(box_room(), CAMERA, W, H, view_id="far", clip=(0.0, 2.5), **settings)
+    seen = far.pixel_class != PIXEL_MISS
+    # exactly the pixels whose surface lies within 2.5 m are seen, at the same depth
+    np.testing.assert_array_equal(seen, depth <= 2.5)
+    np.testing.assert_array_equal(far.layers["depth"][seen], depth[seen])
+    near = render_view(box_room(), CAMERA, W, H, view_id="near", clip=(2.5, None), **settings)
+    beyond = depth >= 2.5
+    assert 0 < beyond.sum() < W * H
+    np.testing.assert_array_equal(near.layers["depth"][beyond], depth[beyond])
+    hit = near.pixel_class != PIXEL_MISS
+    assert (near.layers["depth"][hit] >= 2.5 * (1 - 1e-9)).all()
+    assert (hit & ~beyond).any()  # nearer surfaces skipped: the pixel sees what lies behind them
 
 
 # ---------------------------------------------------------------------------------------------

@@ -489,6 +489,31 @@ def test_geom_subsets_split_a_mesh_per_material(tmp_path):
     assert sorted(len(m.vertices) for m in scene.meshes) == [8, 16]
 
 
+def test_bindings_are_computed_for_the_full_purpose(tmp_path):
+    path = tmp_path / "purposes.usda"
+    stage = new_stage(path)
+    pts, quads = cube()
+    full_only = define_mesh(stage, "/World/full_only", pts, quads)
+    both = define_mesh(stage, "/World/both", pts + 2.0, quads)
+    preview_only = define_mesh(stage, "/World/preview_only", pts + 4.0, quads)
+    red = preview_material(stage, "/World/Looks/red", diffuse=(0.9, 0.1, 0.1))
+    blue = preview_material(stage, "/World/Looks/blue", diffuse=(0.1, 0.1, 0.9))
+    green = preview_material(stage, "/World/Looks/green", diffuse=(0.1, 0.9, 0.1))
+    UsdShade.MaterialBindingAPI.Apply(full_only.GetPrim()).Bind(red, materialPurpose=UsdShade.Tokens.full)
+    api = UsdShade.MaterialBindingAPI.Apply(both.GetPrim())
+    api.Bind(blue)  # all-purpose
+    api.Bind(red, materialPurpose=UsdShade.Tokens.full)  # wins over all-purpose
+    api = UsdShade.MaterialBindingAPI.Apply(preview_only.GetPrim())
+    api.Bind(green, materialPurpose=UsdShade.Tokens.preview)  # not what a renderer uses
+    stage.Save()
+    scene, messages = read_quiet(path)
+    material = {m.name: scene.materials[m.material] for m in scene.meshes}
+    assert material["full_only"].albedo == (0.9, 0.1, 0.1)
+    assert material["both"].albedo == (0.9, 0.1, 0.1)
+    assert material["preview_only"].albedo != (0.1, 0.9, 0.1)  # the reader's default material
+    assert any("preview_only" in m and "no bound material" in m for m in messages), messages
+
+
 def test_preview_surface_parameters(tmp_path):
     path = tmp_path / "params.usda"
     stage = new_stage(path)
@@ -520,7 +545,6 @@ def test_preview_surface_parameters(tmp_path):
 def test_unsupported_prims_warn_naming_them(tmp_path):
     path = tmp_path / "unsupported.usda"
     stage = new_stage(path)
-    UsdLux.DomeLight.Define(stage, "/World/Sky")
     UsdLux.CylinderLight.Define(stage, "/World/Tube")
     UsdGeom.Capsule.Define(stage, "/World/Pill")
     UsdGeom.BasisCurves.Define(stage, "/World/Hair")
@@ -530,12 +554,16 @@ def test_unsupported_prims_warn_naming_them(tmp_path):
     stage.Save()
     scene, emitted = read_quiet(path)
     text = "\n".join(emitted)
-    for prim, what in (("/World/Sky", "DomeLight"), ("/World/Tube", "CylinderLight"),
+    for prim, what in (("/World/Tube", "CylinderLight"),
                        ("/World/Pill", "Capsule"), ("/World/Hair", "BasisCurves")):
         assert any(w.startswith(f"{prim}: ") and what in w for w in emitted), (prim, text)
     assert any(w.startswith("/World/holey: ") and "hole" in w for w in emitted), text
-    assert any(w.startswith("/World/holey: ") and "catmullClark" in w for w in emitted), text
-    assert scene.lights == [] and scene.num_triangles == 10
+    # refined as the USD fallback says, with one warning that the scheme was not authored
+    assert [w for w in emitted if "subdivision" in w] == [
+        "/World/holey: subdivisionScheme is not authored: refined as catmullClark, the USD fallback (author "
+        "'none' for a polygonal mesh, or pass --subdivision-level 0)"], text
+    # the default level 2 refines each cage quad into 16; the hole's children are cut out
+    assert scene.lights == [] and scene.num_triangles == 5 * 16 * 2
 
 
 def test_lights_take_the_scale_of_their_world_transform(tmp_path):

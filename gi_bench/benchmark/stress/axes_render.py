@@ -267,7 +267,7 @@ def translated(scene: Scene, offset) -> Scene:
     lights = []
     for lt in scene.lights:
         m = lt.transform.copy()
-        if lt.kind != "distant":
+        if not lt.is_infinite:
             m[:3, 3] += d
         lights.append(dataclasses.replace(lt, transform=m))
     return dataclasses.replace(scene, meshes=meshes, lights=lights)
