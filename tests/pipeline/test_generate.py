@@ -112,7 +112,7 @@ def test_scene_meta_and_point_files(reference):
     assert meta.validate() == []
     assert (meta.split, meta.index, meta.preset, meta.seed) == ("val", 1_000_000, "tiny", 0)
     assert meta.rooms >= 1 and meta.triangles > 0 and meta.meshes > 0
-    assert set(meta.lights) == {"rect", "disk", "sphere", "distant"}
+    assert set(meta.lights) == {"rect", "disk", "sphere", "distant", "dome"}
     assert len(meta.room_lights) == meta.rooms
     points = read_scene_points(folder / "scene_points.parquet")
     qid, queries = read_queries(folder / "queries.parquet")

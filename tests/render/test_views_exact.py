@@ -175,8 +175,8 @@ def test_a_machine_that_picks_the_other_triangle_of_an_edge_gives_the_same_rows(
     original = views_module._primary_hits
     swapped = []
 
-    def other_machine(conv, origin, dirs):
-        out = original(conv, origin, dirs)
+    def other_machine(conv, origin, dirs, *clip):
+        out = original(conv, origin, dirs, *clip)
         m = len(dirs) // (1 + views_module.HIT_NEIGHBOURS)
         group, prim = out.group.reshape(-1, m), out.prim.reshape(-1, m)
         for j in range(1, group.shape[0]):
